@@ -1,0 +1,15 @@
+"""uav_torchrl: TorchRL training framework for UAV-assisted IoT data collection with meta-RL.
+
+Importing the package registers the gymnasium id ``uav_torchrl/UAVDataCollection-v0``.
+"""
+
+import gymnasium
+
+__version__ = "0.1.0"
+
+if "uav_torchrl/UAVDataCollection-v0" not in gymnasium.registry:
+    gymnasium.register(
+        id="uav_torchrl/UAVDataCollection-v0",
+        entry_point="uav_torchrl.envs.gym:UAVGymEnv",
+        max_episode_steps=None,
+    )

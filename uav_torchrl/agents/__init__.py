@@ -1,0 +1,1 @@
+"""Agents: one module per agent; ``heuristics`` holds the hand-written policies."""

@@ -1,0 +1,123 @@
+"""Tasks (SPEC 1.6): sensor layouts, padded to ``N_max``, with optional per-task rates.
+
+A :class:`Task` batch holds one task per row; the batched env holds one task per batch element.
+"""
+
+from __future__ import annotations
+
+import torch
+from tensordict import tensorclass
+from torch import Tensor
+
+from uav_torchrl.envs.config import UAVEnvConfig
+
+
+@tensorclass
+class Task:
+    """A batch of tasks.
+
+    Attributes:
+        positions: ``[*, N_max, 2]`` sensor positions (m); padded rows are 0.
+        mask: ``[*, N_max]`` bool, True for the sensors that exist.
+        sample_rate: ``[*]`` packet arrival rate ``lambda0`` per slot.
+        solar_prob: ``[*]`` solar arrival probability ``lambda1``.
+    """
+
+    positions: Tensor
+    mask: Tensor
+    sample_rate: Tensor
+    solar_prob: Tensor
+
+    @property
+    def n_sensors(self) -> Tensor:
+        """``[*]`` number of real sensors of each task."""
+        return self.mask.sum(-1)
+
+
+def make_task(
+    positions: Tensor,
+    cfg: UAVEnvConfig,
+    sample_rate: float | None = None,
+    solar_prob: float | None = None,
+) -> Task:
+    """One task from ``[N, 2]`` positions, padded to ``cfg.n_max``; rates default to cfg's."""
+    n = positions.shape[0]
+    if n > cfg.n_max:
+        raise ValueError(f"task has {n} sensors: must be at most max_sensors={cfg.n_max}")
+    padded = torch.zeros(cfg.n_max, 2, dtype=torch.float32)
+    padded[:n] = positions.to(torch.float32)
+    mask = torch.arange(cfg.n_max) < n
+    return Task(
+        positions=padded,
+        mask=mask,
+        sample_rate=torch.tensor(cfg.sample_rate if sample_rate is None else sample_rate),
+        solar_prob=torch.tensor(cfg.solar_prob if solar_prob is None else solar_prob),
+        batch_size=[],
+    )
+
+
+def default_task(cfg: UAVEnvConfig) -> Task:
+    """The config's task: ``sensor_positions`` if given, else ``n_sensors`` uniform draws from
+    ``task_seed``."""
+    if cfg.sensor_positions is not None:
+        positions = torch.tensor(cfg.sensor_positions, dtype=torch.float32)
+    else:
+        gen = torch.Generator().manual_seed(cfg.task_seed)
+        positions = torch.rand(cfg.n_sensors, 2, generator=gen) * cfg.area_size
+    return make_task(positions, cfg)
+
+
+class TaskSampler:
+    """Draws tasks: ``N`` uniform in ``[n_min, n_max]``, positions uniform in the area (SPEC 1.6).
+
+    Args:
+        cfg: the env config; its ``n_max`` is the padding width, its rates the task rates unless
+            ranges are given.
+        n_min, n_max: inclusive range of sensor counts (``n_max <= cfg.n_max``).
+        sample_rate_range, solar_prob_range: optional ``(low, high)`` to draw ``lambda0`` and
+            ``lambda1`` uniformly per task.
+        seed: seed of the sampler's own generator.
+    """
+
+    def __init__(
+        self,
+        cfg: UAVEnvConfig,
+        n_min: int,
+        n_max: int,
+        sample_rate_range: tuple[float, float] | None = None,
+        solar_prob_range: tuple[float, float] | None = None,
+        seed: int = 0,
+    ) -> None:
+        if not 1 <= n_min <= n_max <= cfg.n_max:
+            raise ValueError(
+                f"TaskSampler n_min={n_min}, n_max={n_max} out of range: need "
+                f"1 <= n_min <= n_max <= max_sensors={cfg.n_max}"
+            )
+        for name, rng, hi in (
+            ("sample_rate_range", sample_rate_range, float("inf")),
+            ("solar_prob_range", solar_prob_range, 1.0),
+        ):
+            if rng is not None and not 0.0 <= rng[0] <= rng[1] <= hi:
+                raise ValueError(f"{name}={list(rng)} out of range: need 0 <= low <= high <= {hi}")
+        self.cfg, self.n_min, self.n_max = cfg, n_min, n_max
+        self.sample_rate_range, self.solar_prob_range = sample_rate_range, solar_prob_range
+        self.generator = torch.Generator().manual_seed(seed)
+
+    def sample(self, num: int) -> Task:
+        """``num`` tasks, a :class:`Task` of batch size ``[num]``."""
+        gen, cfg = self.generator, self.cfg
+        counts = torch.randint(self.n_min, self.n_max + 1, (num,), generator=gen)
+        mask = torch.arange(cfg.n_max) < counts[:, None]
+        positions = torch.rand(num, cfg.n_max, 2, generator=gen) * cfg.area_size * mask[..., None]
+        return Task(
+            positions=positions,
+            mask=mask,
+            sample_rate=self._rate(num, self.sample_rate_range, cfg.sample_rate),
+            solar_prob=self._rate(num, self.solar_prob_range, cfg.solar_prob),
+            batch_size=[num],
+        )
+
+    def _rate(self, num: int, rng: tuple[float, float] | None, default: float) -> Tensor:
+        if rng is None:
+            return torch.full((num,), default)
+        return torch.empty(num).uniform_(rng[0], rng[1], generator=self.generator)

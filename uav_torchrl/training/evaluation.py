@@ -1,0 +1,98 @@
+"""Episode metrics (SPEC section 3) and batched policy evaluation.
+
+Metric names are a contract: ``cost``, ``avg_aoi``, ``avg_energy``, ``restoring_frac`` and
+``return``; an evaluation reports each as ``{"mean", "std", "n"}`` over episodes.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase
+from torchrl.envs import EnvBase, ExplorationType, set_exploration_type
+
+from uav_torchrl.envs import keys as K
+
+METRICS = ("cost", "avg_aoi", "avg_energy", "restoring_frac", "return")
+
+
+def episode_metrics(rollout: TensorDictBase) -> dict[str, torch.Tensor]:
+    """Per-episode metrics of a ``[E, T]`` rollout of whole UAV episodes; each value is ``[E]``.
+
+    ``cost = -(sum of rewards)``, ``avg_aoi`` = mean of ``delta`` over existing SNs and slots,
+    ``avg_energy`` = mean ``e_c`` per slot (J), ``restoring_frac`` = share of restoring slots.
+    """
+    nxt = rollout.get("next")
+    ret = nxt.get(K.REWARD).sum((-2, -1))
+    mask = nxt.get(K.SENSOR_MASK).float()
+    aoi = nxt.get(K.AOI)
+    return {
+        "cost": -ret,
+        "avg_aoi": (aoi * mask).sum((-2, -1)) / mask.sum((-2, -1)),
+        "avg_energy": nxt.get(K.INFO_ENERGY).mean((-2, -1)),
+        "restoring_frac": nxt.get(K.INFO_RESTORING).float().mean((-2, -1)),
+        "return": ret,
+    }
+
+
+def summarize(values: dict[str, torch.Tensor]) -> dict[str, dict[str, float]]:
+    """``{"mean", "std", "n"}`` of each metric (sample std; 0 for a single episode)."""
+    out = {}
+    for name, v in values.items():
+        v = v.double().flatten()
+        n = v.numel()
+        std = v.std().item() if n > 1 else 0.0
+        out[name] = {"mean": v.mean().item(), "std": std if math.isfinite(std) else 0.0, "n": n}
+    return out
+
+
+@torch.no_grad()
+def evaluate_policy(
+    env: EnvBase,
+    policy: TensorDictModuleBase,
+    episodes: int,
+    max_steps: int,
+    deterministic: bool = True,
+) -> dict[str, dict[str, float]]:
+    """Runs ``episodes`` whole episodes of ``max_steps`` slots, ``env.batch_size[0]`` at a time.
+
+    Args:
+        env: a batched UAV env (its episodes last exactly ``max_steps`` slots).
+        policy: a TensorDict module writing the env's action keys.
+        episodes: how many episodes to run (the last batch is cut to fit).
+        max_steps: episode length ``T``.
+        deterministic: evaluate stochastic policies at their mode.
+    """
+    if episodes < 1:
+        raise ValueError(f"eval.episodes={episodes} out of range: must be >= 1")
+    batches: dict[str, list[torch.Tensor]] = {m: [] for m in METRICS}
+    done = 0
+    exploration = ExplorationType.DETERMINISTIC if deterministic else ExplorationType.RANDOM
+    with set_exploration_type(exploration):
+        while done < episodes:
+            rollout = env.rollout(max_steps, policy, break_when_any_done=False)
+            for name, value in episode_metrics(rollout).items():
+                batches[name].append(value[: episodes - done].cpu())
+            done += min(env.batch_size[0], episodes - done)
+    return summarize({m: torch.cat(v) for m, v in batches.items()})
+
+
+def format_table(rows: dict[str, dict[str, dict[str, float]]]) -> str:
+    """A plain-text table, one row per named evaluation, ``mean ± std`` per metric."""
+    names = [m for m in METRICS if any(m in r for r in rows.values())]
+    width = max(len("policy"), *(len(k) for k in rows))
+    lines = [f"{'policy':<{width}}  " + "  ".join(f"{m:>20}" for m in names)]
+    for label, metrics in rows.items():
+        cells = [
+            f"{metrics[m]['mean']:>11.3f} ± {metrics[m]['std']:<6.3f}" if m in metrics else " " * 20
+            for m in names
+        ]
+        lines.append(f"{label:<{width}}  " + "  ".join(cells))
+    return "\n".join(lines)
+
+
+def evaluation_report(policy: str, episodes: int, metrics: dict, env_config: dict) -> dict:
+    """The ``eval.json`` document: ``{"policy", "episodes", "metrics", "env"}``."""
+    return {"policy": policy, "episodes": episodes, "metrics": metrics, "env": env_config}
