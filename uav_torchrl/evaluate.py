@@ -16,6 +16,7 @@ from hydra.utils import instantiate
 from omegaconf import DictConfig
 
 from uav_torchrl.training.evaluation import evaluate_policy, evaluation_report, format_table
+from uav_torchrl.utils import tune_allocator
 
 
 def run(cfg: DictConfig, policy_name: str, output_dir: Path) -> dict:
@@ -38,6 +39,7 @@ def run(cfg: DictConfig, policy_name: str, output_dir: Path) -> dict:
 
 @hydra.main(config_path="../conf", config_name="evaluate", version_base="1.3")
 def main(cfg: DictConfig) -> None:
+    tune_allocator()
     hc = HydraConfig.get()
     run(cfg, hc.runtime.choices["policy"], Path(hc.runtime.output_dir))
 

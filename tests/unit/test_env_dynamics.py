@@ -12,9 +12,8 @@ from uav_torchrl.envs import keys as K
 
 DC = [0.0, 160.0]
 CFG = UAVEnvConfig()
-HOVER = (
-    CFG.slot_duration * physics.propulsion_power(torch.tensor(0.0), torch.tensor(0.0), CFG).item()
-)
+PHY = physics.Physics(CFG)
+HOVER = CFG.slot_duration * PHY.propulsion_power(torch.tensor(0.0), torch.tensor(0.0)).item()
 
 
 def scripted_env(**over):
@@ -124,7 +123,7 @@ def test_flight_kinematics_and_propulsion_energy():
     assert td[K.POSITION][0].tolist() == pytest.approx(expected, abs=1e-4)
     assert td[K.SPEED].item() == 10.0 and td[K.HEADING].item() == pytest.approx(heading)
     # energy of the accelerating slot uses the start-of-slot speed and a_c = 10 / 0.5
-    p = physics.propulsion_power(torch.tensor(0.0), torch.tensor(20.0), CFG).item()
+    p = PHY.propulsion_power(torch.tensor(0.0), torch.tensor(20.0)).item()
     assert td[K.INFO_ENERGY].item() == pytest.approx(CFG.slot_duration * p, rel=1e-5)
     td2 = step(env, td, speed=10.0, turn=0.0)
     assert td2[K.POSITION][0].tolist() == pytest.approx(
@@ -207,9 +206,9 @@ def test_padded_sensors_are_ignored():
     assert td[K.REWARD].item() == pytest.approx(reward, rel=1e-5)
     n = env.config.n_max
     obs = td[K.OBSERVATION][0]
-    padded = [2 + 2 * 2 + i for i in range(4)]  # relative positions of SN 3 and 4
+    padded = [3, 4, n + 4, n + 5]  # dx and dy of SN 3 and 4 (blocks [dx_0..dx_N, dy_0..dy_N])
     for block in range(5):  # Y, sn_has, U, uav_has, delta
-        padded += [5 + 2 * n + block * n + 2, 5 + 2 * n + block * n + 3]
+        padded += [2 * n + 5 + block * n + 2, 2 * n + 5 + block * n + 3]
     assert obs[padded].eq(0).all()
 
 
@@ -219,8 +218,8 @@ def test_observation_layout_and_scaling():
     obs, n, L = td[K.OBSERVATION][0], 2, CFG.area_size
     pos = td[K.POSITION][0]
     assert obs.shape == (7 * n + 8,)
-    torch.testing.assert_close(obs[:2], (pos - torch.tensor(DC)) / L)
-    torch.testing.assert_close(obs[2:6], ((pos - td[K.SENSORS][0]) / L).flatten())
+    rel = (pos - torch.cat([torch.tensor([DC]), td[K.SENSORS][0]])) / L  # [N + 1, 2], DC first
+    torch.testing.assert_close(obs[:6], rel.T.flatten())  # [dx_0..dx_N, dy_0..dy_N]
     assert obs[6].item() == pytest.approx(0.5)  # v / v_max
     assert obs[7].item() == pytest.approx(1.0) and obs[8].item() == pytest.approx(0.0)
     torch.testing.assert_close(obs[9:11], td[K.SN_AGE][0] / 100)

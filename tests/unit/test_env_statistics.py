@@ -25,9 +25,11 @@ def test_uplink_success_probability_vs_distance(distance):
     )
     td = step(env, env.reset(), schedule=1)
     cfg = env.config
-    p = physics.success_probability(
-        torch.tensor(distance), physics.db_to_linear(2.0), cfg.sensor_tx_power, cfg
-    ).item()
+    p = (
+        physics.Physics(cfg)
+        .success_probability(torch.tensor(distance), physics.db_to_linear(2.0), cfg.sensor_tx_power)
+        .item()
+    )
     assert_frequency(td[K.UAV_HAS_PACKET][:, 0], p)
 
 
@@ -51,7 +53,7 @@ def test_offload_success_probability(schedule_first, tx_time):
         delivered = td[K.AOI][:, 0] == 2.0
     cfg = env.config
     threshold = 2 ** (cfg.packet_bits / (cfg.bandwidth * tx_time)) - 1
-    p = physics.success_probability(torch.tensor(0.0), threshold, cfg.tx_power, cfg).item()
+    p = physics.Physics(cfg).success_probability(torch.tensor(0.0), threshold, cfg.tx_power).item()
     assert 0.2 < p < 0.9
     assert_frequency(delivered, p)
 

@@ -34,6 +34,27 @@ class Task:
         return self.mask.sum(-1)
 
 
+def check_tasks(tasks: Task, cfg: UAVEnvConfig, rows: int) -> None:
+    """Raises a ``ValueError`` naming the first field of ``tasks`` (``rows`` tasks, padded to
+    ``cfg.n_max``) that is malformed or out of range."""
+    if tasks.positions.shape != (rows, cfg.n_max, 2) or tasks.mask.shape != (rows, cfg.n_max):
+        raise ValueError(
+            f"tasks.positions must be [{rows}, {cfg.n_max}, 2] and tasks.mask [{rows}, "
+            f"{cfg.n_max}] (one row per env id, padded to max_sensors), got "
+            f"{list(tasks.positions.shape)} and {list(tasks.mask.shape)}"
+        )
+    inside = ((tasks.positions >= 0) & (tasks.positions <= cfg.area_size)).all(-1)
+    checks = {
+        f"tasks.positions (inside [0, area_size={cfg.area_size}]^2)": (inside | ~tasks.mask).all(),
+        "tasks.mask (at least one sensor per task)": tasks.mask.any(-1).all(),
+        "tasks.sample_rate (>= 0)": (tasks.sample_rate >= 0).all(),
+        "tasks.solar_prob (in [0, 1])": ((tasks.solar_prob >= 0) & (tasks.solar_prob <= 1)).all(),
+    }
+    for name, ok in checks.items():
+        if not ok:
+            raise ValueError(f"{name}: out of range in the given tasks")
+
+
 def make_task(
     positions: Tensor,
     cfg: UAVEnvConfig,

@@ -2,14 +2,19 @@
 
 One ``step`` is one slot for each of the ``B`` batch elements, each with a task of its own (sensor
 layout padded to ``N_max``). All randomness comes from one ``torch.Generator`` on the env's device,
-so the same seed and the same actions give the same rollout. State is held in the env and never
-written in place: each step makes new tensors, so rollouts may keep references to them.
+so the same seed and the same actions give the same rollout.
+
+Performance: per-sensor state is held as contiguous float ``[B, N_max]`` tensors (flags as 0/1,
+published as bool), each slot makes new tensors and never writes old ones, so rollouts may keep
+what a step returned. The channel is sampled only for the scheduled SN and the DC link, and
+arrivals compare 16-bit uniform integers with a per-sensor threshold.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from types import SimpleNamespace
 
 import torch
 from tensordict import TensorDict, TensorDictBase
@@ -20,10 +25,10 @@ from torchrl.envs import EnvBase
 from uav_torchrl.envs import keys as K
 from uav_torchrl.envs import physics
 from uav_torchrl.envs.config import UAVEnvConfig
-from uav_torchrl.envs.tasks import Task, default_task
+from uav_torchrl.envs.tasks import Task, check_tasks, default_task
 
-# Columns of the per-step float uniforms.
-_UP_LOS, _UP_FADE, _DC_LOS, _DC_FADE, _HARVEST = range(5)
+# Columns of the per-slot float uniforms: LoS of (uplink, DC link), fading of both, harvest.
+_LOS, _FADE, _HARVEST = slice(0, 2), slice(2, 4), slice(4, 5)
 
 
 class UAVDataCollectionEnv(EnvBase):
@@ -57,23 +62,57 @@ class UAVDataCollectionEnv(EnvBase):
         super().__init__(device=device or "cpu", batch_size=batch_size)
         self.config = cfg = config or UAVEnvConfig()
         self._make_specs()
-        n, dev = cfg.n_max, self.device
+        dev, b = self.device, self.num_envs
         self._generator = torch.Generator(device=dev)
-        self._uniforms = torch.empty(self.num_envs, 5, device=dev)
-        self._bits = torch.empty(self.num_envs, (n + 3) // 4, dtype=torch.int64, device=dev)
+        # Random bits of a slot: int16 words for the arrivals, then 3 int64 words for 5 uniforms.
+        self._arrival_words = (cfg.n_max + 3) // 4
+        self._bits = torch.empty(b, self._arrival_words + 3, dtype=torch.int64, device=dev)
         self._dc = torch.tensor(cfg.dc_position, device=dev)
-        self._sn_index = torch.arange(n, device=dev)
-        self._env_index = torch.arange(self.num_envs, device=dev)
-        self._solar_air = physics.solar_energy(cfg.altitude, cfg)
-        self._solar_ground = physics.solar_energy(0.0, cfg)
-        self._uplink_threshold = physics.db_to_linear(cfg.snr_threshold_db)
-        self._tx_time = cfg.slot_duration - cfg.schedule_duration
-        self._next_tasks = default_task(cfg).expand(self.num_envs).clone().to(dev)
-        self._apply_tasks(torch.ones(self.num_envs, dtype=torch.bool, device=dev))
+        self._physics = physics.Physics(cfg, dev)
+        # Scratch space for the step's temporaries, reused every slot (never returned to callers,
+        # so it stays warm in cache; what a step returns is always freshly allocated).
+        n = cfg.n_max
+        self._scratch = SimpleNamespace(
+            hit=torch.empty(b, n, dtype=torch.bool, device=dev),
+            a=torch.empty(b, n, device=dev), b=torch.empty(b, n, device=dev),
+            c=torch.empty(b, n, device=dev), node=torch.empty(b, 2 * n + 2, device=dev),
+        )  # fmt: skip
+        self._c = self._constants()
+        self._next_tasks = default_task(cfg).expand(b).clone().to(dev)
+        self._apply_tasks(torch.ones(b, dtype=torch.bool, device=dev))
         self._state: dict[str, Tensor] | None = None
         if seed is None:
             seed = int(torch.empty((), dtype=torch.int64).random_().item())
         self.set_seed(seed)
+
+    def _constants(self) -> SimpleNamespace:
+        """The step's scalars as 0-dim tensors: a Python number in a tensor op costs a conversion,
+        about as much as the op itself at these sizes."""
+        cfg, dev = self.config, self.device
+
+        def f(value: float) -> Tensor:
+            return torch.tensor(value, dtype=torch.float32, device=dev)
+
+        def i(value: int) -> Tensor:
+            return torch.tensor(value, dtype=torch.int64, device=dev)
+
+        return SimpleNamespace(
+            zero_i=i(0), one_i=i(1), n_max_i=i(cfg.n_max), horizon_i=i(cfg.horizon), one=f(1.0),
+            link_power=torch.tensor([cfg.sensor_tx_power, cfg.tx_power], device=dev),
+            uplink_threshold=f(physics.db_to_linear(cfg.snr_threshold_db)),
+            tx_scheduled=f(cfg.slot_duration - cfg.schedule_duration),
+            tx_alone=f(cfg.slot_duration),
+            tx_power=f(cfg.tx_power), packet_bits=f(cfg.packet_bits),
+            solar_air=f(physics.solar_energy(cfg.altitude, cfg)),
+            solar_ground=f(physics.solar_energy(0.0, cfg)),
+            energy_low=f(cfg.energy_low), energy_resume=f(cfg.energy_resume),
+            two_pi=f(2 * math.pi), half_slot=f(0.5 * cfg.slot_duration),
+            inv_slot=f(1.0 / cfg.slot_duration), slot=f(cfg.slot_duration),
+            aoi_weight=f(cfg.aoi_weight), energy_weight=f(cfg.energy_weight),
+            reward_scale=f(-1.0 / cfg.horizon), inv_horizon=f(1.0 / cfg.horizon),
+            inv_speed=f(1.0 / cfg.max_speed), inv_capacity=f(1.0 / cfg.battery_capacity),
+            u_shift=f(2.0**23 + 0.5), u_scale=f(2.0**-24),
+        )  # fmt: skip
 
     @property
     def num_envs(self) -> int:
@@ -95,36 +134,25 @@ class UAVDataCollectionEnv(EnvBase):
         def real(*shape: int, dtype: torch.dtype = torch.float32) -> Unbounded:
             return Unbounded(shape=shape, dtype=dtype)
 
+        state = Composite(
+            position=real(2), speed=real(1), heading=real(1), energy=real(1), mode=real(1),
+            aoi=real(n), sn_age=real(n), sn_has_packet=boolean(n), uav_age=real(n),
+            uav_has_packet=boolean(n), sensors=real(n, 2), sensor_mask=boolean(n),
+            t=real(1, dtype=torch.int64),
+        )  # fmt: skip
         self.full_observation_spec_unbatched = Composite(
             observation=real(cfg.observation_dim),
             schedule_mask=boolean(n + 1),
-            state=Composite(
-                position=real(2),
-                speed=real(1),
-                heading=real(1),
-                energy=real(1),
-                mode=real(1),
-                aoi=real(n),
-                sn_age=real(n),
-                sn_has_packet=boolean(n),
-                uav_age=real(n),
-                uav_has_packet=boolean(n),
-                sensors=real(n, 2),
-                sensor_mask=boolean(n),
-                t=real(1, dtype=torch.int64),
-            ),
+            state=state,
             info=Composite(energy=real(1), restoring=boolean(1)),
         )
+        move = Bounded(
+            low=torch.tensor([0.0, -cfg.max_turn]),
+            high=torch.tensor([cfg.max_speed, cfg.max_turn]),
+            shape=(2,),
+        )
         self.full_action_spec_unbatched = Composite(
-            action=Composite(
-                move=Bounded(
-                    low=torch.tensor([0.0, -cfg.max_turn]),
-                    high=torch.tensor([cfg.max_speed, cfg.max_turn]),
-                    shape=(2,),
-                ),
-                schedule=Categorical(n + 1),
-                offload=Categorical(2),
-            )
+            action=Composite(move=move, schedule=Categorical(n + 1), offload=Categorical(2))
         )
         self.full_reward_spec_unbatched = Composite(reward=real(1))
         self.full_done_spec_unbatched = Composite(
@@ -139,71 +167,58 @@ class UAVDataCollectionEnv(EnvBase):
             tasks: a :class:`Task` batch with one row per env id (``[B]`` when ``env_ids`` is None).
             env_ids: indices of the envs to change.
         """
-        cfg = self.config
-        ids = self._env_index if env_ids is None else torch.as_tensor(env_ids, device=self.device)
+        ids = self._env_ids() if env_ids is None else torch.as_tensor(env_ids, device=self.device)
         tasks = tasks.to(self.device)
-        if tasks.positions.shape != (len(ids), cfg.n_max, 2) or tasks.mask.shape != (
-            len(ids),
-            cfg.n_max,
-        ):
-            raise ValueError(
-                f"tasks.positions must be [{len(ids)}, {cfg.n_max}, 2] and tasks.mask "
-                f"[{len(ids)}, {cfg.n_max}] (one row per env id, padded to max_sensors), got "
-                f"{list(tasks.positions.shape)} and {list(tasks.mask.shape)}"
-            )
-        inside = ((tasks.positions >= 0) & (tasks.positions <= cfg.area_size)).all(-1)
-        checks = {
-            f"tasks.positions (inside [0, area_size={cfg.area_size}]^2)": (
-                inside | ~tasks.mask
-            ).all(),
-            "tasks.mask (at least one sensor per task)": tasks.mask.any(-1).all(),
-            "tasks.sample_rate (>= 0)": (tasks.sample_rate >= 0).all(),
-            "tasks.solar_prob (in [0, 1])": (
-                (tasks.solar_prob >= 0) & (tasks.solar_prob <= 1)
-            ).all(),
-        }
-        for name, ok in checks.items():
-            if not ok:
-                raise ValueError(f"{name}: out of range in the given tasks")
+        check_tasks(tasks, self.config, len(ids))
         pending = self._next_tasks.clone()
         pending[ids] = tasks
         pending.positions = pending.positions * pending.mask[..., None]
         self._next_tasks = pending
 
+    def _env_ids(self) -> Tensor:
+        return torch.arange(self.num_envs, device=self.device)
+
     def _apply_tasks(self, which: Tensor) -> None:
-        """Makes the pending task of the envs in ``which`` (bool ``[B]``) the one in play."""
+        """Makes the pending task of the envs in ``which`` (bool ``[B]``) the one in play and
+        precomputes what the step needs of it."""
+        cfg = self.config
         task = self._next_tasks.clone()
         if hasattr(self, "_tasks") and not bool(which.all()):
-            keep = ~which
-            task[keep] = self._tasks[keep]
+            task[~which] = self._tasks[~which]
         self._tasks = task
-        self._sensors = task.positions
-        self._sensor_mask = task.mask
+        self._sensors, self._sensor_mask = task.positions, task.mask
+        self._mask_f = task.mask.float()
         self._schedule_mask = torch.cat([torch.ones_like(task.mask[:, :1]), task.mask], dim=-1)
-        # Arrival iff a 16-bit uniform integer is below round(p0 2^16) - 2^15, p0 = 1 - e^-lambda0.
-        p0 = 1.0 - torch.exp(-task.sample_rate.double())
-        self._arrival_threshold = (torch.round(p0 * 65536) - 32768).to(torch.int32).unsqueeze(-1)
+        nodes = torch.cat([self._dc.expand(self.num_envs, 1, 2), task.positions], dim=1)
+        self._nodes = nodes[..., 0].contiguous(), nodes[..., 1].contiguous()  # DC is node 0
+        # Arrival iff a 16-bit uniform integer is below round(p0 2^16) - 2^15, p0 = 1 - e^-lambda0;
+        # padded SNs get the lowest threshold, which no draw is below.
+        p0 = (1.0 - torch.exp(-task.sample_rate.double())).unsqueeze(-1) * task.mask
+        self._arrival_threshold = (torch.round(p0 * 65536) - 32768).to(torch.int32)
         self._solar_prob = task.solar_prob.unsqueeze(-1).to(torch.float32)
-        self._mask_scaled = (task.mask / self.config.area_size).unsqueeze(-1)
-        self._neg_sensors_scaled = -task.positions * self._mask_scaled
+        # Observation of the relative positions: (C_u - C_n) / L, zero for padded SNs.
+        self._node_scale = (self._schedule_mask.float() / cfg.area_size).repeat(1, 2)
+        self._node_offset = -torch.cat(self._nodes, dim=1) * self._node_scale
 
     # -- reset ------------------------------------------------------------------------------------
     def _initial_state(self) -> dict[str, Tensor]:
-        cfg, shape, dev = self.config, (self.num_envs,), self.device
-        zeros = torch.zeros(*shape, cfg.n_max, device=dev)
-        no_packet = torch.zeros(*shape, cfg.n_max, dtype=torch.bool, device=dev)
+        cfg, b, dev = self.config, self.num_envs, self.device
+        zeros = torch.zeros(b, cfg.n_max, device=dev)
         return {
-            "position": self._dc.expand(*shape, 2).clone(),
-            "speed": torch.zeros(*shape, 1, device=dev),
-            "heading": torch.zeros(*shape, 1, device=dev),
-            "energy": torch.full((*shape, 1), cfg.e_init, device=dev),
-            "mode": torch.ones(*shape, 1, device=dev),
-            "t": torch.zeros(*shape, 1, dtype=torch.int64, device=dev),
-            "sn_has_packet": no_packet,
+            "position": self._dc.expand(b, 2).clone(),
+            "speed": torch.zeros(b, 1, device=dev),
+            "heading": torch.zeros(b, 1, device=dev),
+            "direction": torch.tensor([1.0, 0.0], device=dev).expand(b, 2).clone(),
+            "energy": torch.full((b, 1), cfg.e_init, device=dev),
+            "mode": torch.ones(b, 1, device=dev),
+            "t": torch.zeros(b, 1, dtype=torch.int64, device=dev),
+            "sn_has": zeros,
             "sn_age": zeros,
-            "uav_has_packet": no_packet,
+            "uav_has": zeros,
             "uav_age": zeros,
-            "aoi": torch.full_like(zeros, cfg.initial_aoi) * self._sensor_mask,
+            "aoi": cfg.initial_aoi * self._mask_f,
+            "e_c": torch.zeros(b, 1, device=dev),
+            "restoring": torch.zeros(b, 1, dtype=torch.bool, device=dev),
         }
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
@@ -218,17 +233,12 @@ class UAVDataCollectionEnv(EnvBase):
                 k: torch.where(which.view(-1, *[1] * (v.ndim - 1)), v, self._state[k])
                 for k, v in state.items()
             }
-            energy = torch.where(which[:, None], 0.0, self._last_energy)
-            restoring = self._last_restoring & ~which[:, None]
-        else:
-            energy = torch.zeros(self.num_envs, 1, device=self.device)
-            restoring = torch.zeros(self.num_envs, 1, dtype=torch.bool, device=self.device)
-        self._commit(state, energy, restoring)
-        return self._observe(state, energy, restoring, state["t"] >= self.config.horizon)
+        self._state = state
+        return self._observe(state)
 
     # -- step -------------------------------------------------------------------------------------
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        cfg, s = self.config, self._state
+        cfg, c, s = self.config, self._c, self._state
         if s is None:
             raise RuntimeError("UAVDataCollectionEnv.step called before reset()")
         move = tensordict.get(K.MOVE)
@@ -236,175 +246,159 @@ class UAVDataCollectionEnv(EnvBase):
         offload = tensordict.get(K.OFFLOAD).reshape(self.num_envs, 1)
         self._check_discrete(schedule, offload)
         bits, u = self._draw()
-        working = s["mode"] > 0.5  # [B, 1]
+        working = s["mode"].bool()  # [B, 1]
+        scheduled = schedule.bool()
 
-        # 1. arrivals and ageing (both modes); 16-bit uniforms against the per-env threshold
-        arrive = (bits < self._arrival_threshold) & self._sensor_mask
-        sn_age = (s["sn_age"] + s["sn_has_packet"]) * ~arrive
-        sn_has = s["sn_has_packet"] | arrive
-        uav_age = s["uav_age"] + s["uav_has_packet"]
+        # 1. arrivals (a new packet replaces the old one) and ageing, in both modes
+        tmp = self._scratch
+        arrive = tmp.a.copy_(torch.lt(bits, self._arrival_threshold, out=tmp.hit))
+        sn_age = (s["sn_age"] + s["sn_has"]).mul_(torch.sub(c.one, arrive, out=tmp.b))
+        sn_has = torch.maximum(s["sn_has"], arrive)
+        uav_age = s["uav_age"] + s["uav_has"]
 
-        # 2. upload of the scheduled SN: channel drawn for that link only, at the start position
-        pos = s["position"]
-        target = (schedule - 1).clamp_(min=0)  # [B, 1]
-        dist = torch.linalg.vector_norm(
-            pos - self._sensors[self._env_index, target[:, 0]], dim=-1, keepdim=True
-        )
-        gain = physics.large_scale_gain(
-            dist, u[:, _UP_LOS : _UP_LOS + 1] < physics.los_probability(dist, cfg), cfg
-        )
-        fading = -torch.log1p(-u[:, _UP_FADE : _UP_FADE + 1])
-        heard = physics.snr(gain, fading, cfg.sensor_tx_power, cfg) >= self._uplink_threshold
+        # 2. upload of the scheduled SN: U = Y + 1 and the packet moves to the UAV
+        heard, dc_rate = self._links(s["position"], schedule, u)
+        target = (schedule - c.one_i).clamp_(min=0)
         target_has = sn_has.gather(1, target)
-        received = heard & target_has & (schedule > 0) & working
-        uav_age.scatter_(
-            1,
-            target,
-            torch.where(received, sn_age.gather(1, target) + 1.0, uav_age.gather(1, target)),
-        )
-        uav_has = s["uav_has_packet"].scatter(
-            1, target, s["uav_has_packet"].gather(1, target) | received
-        )
-        sn_has.scatter_(1, target, target_has & ~received)
+        received = (heard & scheduled & working).float().mul_(target_has)
+        new_age = torch.lerp(uav_age.gather(1, target), sn_age.gather(1, target) + c.one, received)
+        uav_age.scatter_(1, target, new_age)
+        held = s["uav_has"]
+        uav_has = held.scatter(1, target, torch.maximum(held.gather(1, target), received))
+        sn_has.scatter_(1, target, target_has - received)
 
-        # 3. offload of the whole buffer to the DC
-        offloading = (offload == 1) & working
-        tx_time = torch.where(schedule > 0, self._tx_time, cfg.slot_duration)
-        dc_dist = torch.linalg.vector_norm(pos - self._dc, dim=-1, keepdim=True)
-        dc_gain = physics.large_scale_gain(
-            dc_dist, u[:, _DC_LOS : _DC_LOS + 1] < physics.los_probability(dc_dist, cfg), cfg
-        )
-        rate = physics.transmission_rate(dc_gain, -torch.log1p(-u[:, _DC_FADE : _DC_FADE + 1]), cfg)
-        load = cfg.packet_bits * uav_has.sum(-1, keepdim=True)
-        keep = ~(
-            offloading & (load <= rate * tx_time)
-        )  # [B, 1]: False where the buffer was delivered
-        grown = s["aoi"] + self._sensor_mask
-        aoi = grown + (uav_has & ~keep) * (uav_age - grown)
-        uav_has = uav_has & keep
-        uav_age = uav_age * keep
+        # 3. offload of the whole buffer: delivered SNs take AoI = U, the others grow by one
+        offloading = offload.bool() & working
+        tx_time = torch.where(scheduled, c.tx_scheduled, c.tx_alone)
+        load = uav_has.sum(-1, keepdim=True).mul_(c.packet_bits)
+        delivered = (offloading & (load <= dc_rate * tx_time)).float()
+        aoi = s["aoi"] + self._mask_f
+        aoi.addcmul_(torch.sub(uav_age, aoi, out=tmp.a), torch.mul(uav_has, delivered, out=tmp.b))
+        kept = c.one - delivered
+        uav_has.mul_(kept)
+        uav_age.mul_(kept)
 
-        # 4. flight (working mode only), applied values clipped to the bounds
-        speed = s["speed"]
-        new_speed = move[:, :1].clamp(0.0, cfg.max_speed) * working
-        turn = move[:, 1:].clamp(-cfg.max_turn, cfg.max_turn) * working
-        heading = torch.remainder(s["heading"] + turn, 2 * math.pi)
-        step_len = (speed + new_speed) * (0.5 * cfg.slot_duration)
-        direction = torch.cat([torch.cos(heading), torch.sin(heading)], dim=-1)
-        position = torch.addcmul(pos, step_len, direction).clamp_(0.0, cfg.area_size)
+        # 4-5. flight, energy and mode
+        fly = self._fly(s, move, working)
+        e_c = torch.addcmul(fly["propulsion"], offloading * tx_time, c.tx_power).mul_(working)
+        harvest = torch.where(working, c.solar_air, c.solar_ground)
+        harvest.mul_(u[:, _HARVEST] < self._solar_prob)
+        energy = (s["energy"] + harvest).sub_(e_c).clamp_(max=cfg.battery_capacity)
+        mode = (energy >= torch.where(working, c.energy_low, c.energy_resume)).float()
 
-        # 5. energy: propulsion at the start-of-slot speed plus transmission; solar harvest
-        accel = (new_speed - speed) / cfg.slot_duration
-        e_c = (
-            cfg.slot_duration * physics.propulsion_power(speed, accel, cfg)
-            + offloading * tx_time * cfg.tx_power
-        ) * working
-        harvest = u[:, _HARVEST : _HARVEST + 1] < self._solar_prob
-        e_h = torch.where(working, self._solar_air, self._solar_ground) * harvest
-        energy = torch.clamp(s["energy"] + e_h - e_c, max=cfg.battery_capacity)
-        threshold = torch.where(working, cfg.energy_low, cfg.energy_resume)
-        mode = (energy >= threshold).float()
-        new_speed = new_speed * mode
-
-        # 6. reward and time
-        reward = (
-            -(cfg.aoi_weight * aoi.sum(-1, keepdim=True) + cfg.energy_weight * e_c) / cfg.horizon
-        )
-        t = s["t"] + 1
+        # 6. reward: -(w1 sum_n delta + w2 e_c) / T
+        reward = torch.addcmul(aoi.sum(-1, keepdim=True).mul_(c.aoi_weight), e_c, c.energy_weight)
         state = {
-            "position": position,
-            "speed": new_speed,
-            "heading": heading,
-            "energy": energy,
-            "mode": mode,
-            "t": t,
-            "sn_has_packet": sn_has,
-            "sn_age": sn_age,
-            "uav_has_packet": uav_has,
-            "uav_age": uav_age,
-            "aoi": aoi,
-        }
-        restoring = ~working
-        self._commit(state, e_c, restoring)
-        done = t >= cfg.horizon
-        return self._observe(state, e_c, restoring, done, reward)
+            "position": fly["position"], "speed": fly["speed"].mul_(mode),
+            "heading": fly["heading"], "direction": fly["direction"], "energy": energy,
+            "mode": mode, "t": s["t"] + c.one_i,
+            "sn_has": sn_has, "sn_age": sn_age, "uav_has": uav_has, "uav_age": uav_age,
+            "aoi": aoi, "e_c": e_c, "restoring": ~working,
+        }  # fmt: skip
+        self._state = state
+        out = self._observe(state)
+        out.set(K.REWARD, reward.mul_(c.reward_scale))
+        return out
+
+    def _links(self, position: Tensor, schedule: Tensor, u: Tensor) -> tuple[Tensor, Tensor]:
+        """This slot's channels of the uplink from the scheduled node and of the DC link, both at
+        the start-of-slot position: whether the uplink SNR reaches ``xi_th`` (``[B, 1]``) and the
+        DC rate ``R_u`` in bit/s (``[B, 1]``)."""
+        phy, c = self._physics, self._c
+        nodes = torch.cat([schedule, torch.zeros_like(schedule)], dim=-1)  # DC is node 0
+        dx = self._nodes[0].gather(1, nodes).sub_(position[:, :1])
+        dy = self._nodes[1].gather(1, nodes).sub_(position[:, 1:])
+        dist = torch.addcmul(dx * dx, dy, dy).sqrt_()  # [B, 2]: uplink, DC link
+        los = u[:, _LOS] < phy.los_probability(dist)
+        fading = torch.log1p(-u[:, _FADE]).neg_()  # |h~|^2 ~ Exp(1)
+        snr = phy.snr(phy.large_scale_gain(dist, los), fading, c.link_power)
+        return snr[:, :1] >= c.uplink_threshold, phy.rate(snr[:, 1:])
+
+    def _fly(self, s: dict[str, Tensor], move: Tensor, working: Tensor) -> dict[str, Tensor]:
+        """Flight of the slot (working mode only), with the applied, clipped values:
+        ``eq:update_rela_loc`` then clipping to the area; propulsion energy at the start speed."""
+        cfg, c, speed = self.config, self._c, s["speed"]
+        new_speed = move[:, :1].clamp(0.0, cfg.max_speed).mul_(working)
+        turn = move[:, 1:].clamp(-cfg.max_turn, cfg.max_turn).mul_(working)
+        heading = torch.remainder(s["heading"] + turn, c.two_pi)
+        direction = torch.cat([torch.cos(heading), torch.sin(heading)], dim=-1)
+        step_len = (speed + new_speed).mul_(c.half_slot)
+        position = torch.addcmul(s["position"], step_len, direction).clamp_(0.0, cfg.area_size)
+        accel = (new_speed - speed).mul_(c.inv_slot)
+        propulsion = self._physics.propulsion_power(speed, accel).mul_(c.slot)
+        return {"position": position, "speed": new_speed, "heading": heading,
+                "direction": direction, "propulsion": propulsion}  # fmt: skip
 
     def _draw(self) -> tuple[Tensor, Tensor]:
-        """This slot's random numbers: int16 ``[B, N_max]`` uniform bits for the arrivals and float
-        ``[B, 5]`` uniforms for the two links' LoS and fading draws and the harvest."""
-        self._bits.random_(-(2**63), 2**63 - 1, generator=self._generator)
-        u = torch.rand(
-            self._uniforms.shape, generator=self._generator, device=self.device, out=self._uniforms
-        )
-        return self._bits.view(torch.int16)[:, : self.config.n_max], u
+        """This slot's random numbers from one draw of 64-bit words: int16 ``[B, N_max]`` uniform
+        integers for the arrivals and ``[B, 5]`` uniforms in (0, 1) with 24-bit resolution for the
+        two links' LoS and fading draws and the harvest."""
+        bits = self._bits.random_(-(2**63), 2**63 - 1, generator=self._generator)
+        arrivals = bits.view(torch.int16)[:, : self.config.n_max]
+        start = 2 * self._arrival_words
+        words = bits.view(torch.int32)[:, start : start + 5]
+        uniforms = torch.bitwise_right_shift(words, 8).float().add_(self._c.u_shift)
+        return arrivals, uniforms.mul_(self._c.u_scale)
 
     def _check_discrete(self, schedule: Tensor, offload: Tensor) -> None:
         """Raises on a discrete action out of range (one device sync per step)."""
-        n = self.config.n_max
-        bad_schedule = (schedule < 0) | (schedule > n)
-        bad_offload = (offload < 0) | (offload > 1)
-        if bool((bad_schedule | bad_offload).any()):
+        c = self._c
+        negative = torch.bitwise_or(schedule, offload) < c.zero_i
+        if bool((negative | (schedule > c.n_max_i) | (offload > c.one_i)).any()):
+            n = self.config.n_max
+            bad_schedule = (schedule < 0) | (schedule > n)
             field, allowed, values = (
                 ("schedule", f"{{0..{n}}}", schedule[bad_schedule])
                 if bool(bad_schedule.any())
-                else ("offload", "{0, 1}", offload[bad_offload])
+                else ("offload", "{0, 1}", offload[(offload < 0) | (offload > 1)])
             )
             raise ValueError(
                 f"action {field} out of range: got {values.unique().tolist()}, allowed {allowed}"
             )
 
-    # -- helpers ----------------------------------------------------------------------------------
-    def _commit(self, state: dict[str, Tensor], energy: Tensor, restoring: Tensor) -> None:
-        self._state, self._last_energy, self._last_restoring = state, energy, restoring
-
-    def _observe(
-        self,
-        s: dict[str, Tensor],
-        energy: Tensor,
-        restoring: Tensor,
-        done: Tensor,
-        reward: Tensor | None = None,
-    ) -> TensorDict:
-        """The output tensordict; ``"observation"`` is written piece by piece into one buffer."""
-        cfg, n, inv_t = self.config, self.config.n_max, 1.0 / self.config.horizon
-        obs = torch.empty(self.num_envs, cfg.observation_dim, device=self.device)
-        pos = s["position"]
-        torch.mul(pos - self._dc, 1.0 / cfg.area_size, out=obs[:, :2])
-        rel = obs[:, 2 : 2 + 2 * n].view(self.num_envs, n, 2)
-        torch.addcmul(self._neg_sensors_scaled, pos[:, None, :], self._mask_scaled, out=rel)
-        o = 2 + 2 * n
-        torch.mul(s["speed"], 1.0 / cfg.max_speed, out=obs[:, o : o + 1])
-        torch.cos(s["heading"], out=obs[:, o + 1 : o + 2])
-        torch.sin(s["heading"], out=obs[:, o + 2 : o + 3])
-        o += 3
-        torch.mul(s["sn_age"], inv_t, out=obs[:, o : o + n])
-        obs[:, o + n : o + 2 * n].copy_(s["sn_has_packet"])
-        torch.mul(s["uav_age"], inv_t, out=obs[:, o + 2 * n : o + 3 * n])
-        obs[:, o + 3 * n : o + 4 * n].copy_(s["uav_has_packet"])
-        torch.mul(s["aoi"], inv_t, out=obs[:, o + 4 * n : o + 5 * n])
-        o += 5 * n
-        torch.mul(s["energy"], 1.0 / cfg.battery_capacity, out=obs[:, o : o + 1])
-        obs[:, o + 1 : o + 2].copy_(s["mode"])
-        torch.mul(s["t"], inv_t, out=obs[:, o + 2 : o + 3])
-        batch = self.batch_size
+    # -- output -----------------------------------------------------------------------------------
+    def _observe(self, s: dict[str, Tensor]) -> TensorDict:
+        """The output tensordict of a state (reward excluded); the observation follows SPEC 1.5
+        with the relative positions as ``[dx_0 .. dx_N, dy_0 .. dy_N]`` (DC first). Features are
+        assembled by one concatenation."""
+        c, n = self._c, self.config.n_max
+        pos, tmp, inv_t = s["position"], self._scratch, c.inv_horizon
+        rel = torch.addcmul(
+            self._node_offset, pos.repeat_interleave(n + 1, dim=1), self._node_scale, out=tmp.node
+        )
+        obs = torch.cat(
+            [
+                rel, s["speed"] * c.inv_speed, s["direction"],
+                torch.mul(s["sn_age"], inv_t, out=tmp.a), s["sn_has"],
+                torch.mul(s["uav_age"], inv_t, out=tmp.b), s["uav_has"],
+                torch.mul(s["aoi"], inv_t, out=tmp.c),
+                s["energy"] * c.inv_capacity, s["mode"], s["t"] * inv_t,
+            ],
+            dim=-1,
+        )  # fmt: skip
+        state = {
+            "position": pos, "speed": s["speed"], "heading": s["heading"],
+            "energy": s["energy"], "mode": s["mode"], "t": s["t"],
+            "sn_age": s["sn_age"], "sn_has_packet": s["sn_has"].bool(),
+            "uav_age": s["uav_age"], "uav_has_packet": s["uav_has"].bool(),
+            "aoi": s["aoi"], "sensors": self._sensors, "sensor_mask": self._sensor_mask,
+        }  # fmt: skip
+        done = s["t"] >= c.horizon_i
         out = {
             K.OBSERVATION: obs,
             K.SCHEDULE_MASK: self._schedule_mask,
-            "state": TensorDict(
-                dict(s, sensors=self._sensors, sensor_mask=self._sensor_mask),
-                batch_size=batch,
-                device=self.device,
-            ),
-            "info": TensorDict(
-                {"energy": energy, "restoring": restoring}, batch_size=batch, device=self.device
-            ),
+            "state": self._tensordict(state),
+            "info": self._tensordict({"energy": s["e_c"], "restoring": s["restoring"]}),
             K.DONE: done,
             K.TERMINATED: done.clone(),
             K.TRUNCATED: torch.zeros_like(done),
         }
-        if reward is not None:
-            out[K.REWARD] = reward
-        return TensorDict(out, batch_size=batch, device=self.device)
+        return self._tensordict(out)
+
+    def _tensordict(self, entries: dict) -> TensorDict:
+        # Every entry is built here with batch shape [B] on the env's device, so the checks of the
+        # public constructor (about 10x the cost of a step's arithmetic at small B) are skipped.
+        return TensorDict._new_unsafe(entries, batch_size=self.batch_size, device=self.device)
 
     def _set_seed(self, seed: int | None) -> None:
         self._generator.manual_seed(int(seed))

@@ -1,0 +1,57 @@
+"""The numpy baseline of the benchmark is the torch env's slot; the CLI writes its table."""
+
+import math
+
+import numpy as np
+
+from tests.conftest import ALWAYS_ARRIVE, RELIABLE, make_env, step
+from uav_torchrl.bench.__main__ import END, START, main, write_section
+from uav_torchrl.bench.numpy_env import NumpyUAVEnv
+from uav_torchrl.envs import keys as K
+
+SCRIPT = [  # (speed, turn, schedule, offload)
+    (10.0, 0.5, 1, 0),
+    (20.0, -0.3, 2, 1),
+    (5.0, 1.2, 0, 1),
+    (25.0, -2.0, 3, 0),
+    (0.0, 0.0, 1, 1),
+    (15.0, math.pi / 3, 2, 0),
+    (20.0, 0.0, 0, 0),
+    (12.0, -0.7, 3, 1),
+]
+
+
+def test_numpy_baseline_matches_the_torch_env_on_scripted_slots():
+    cfg = dict(
+        n_sensors=3,
+        sensor_positions=[[0.0, 160.0], [30.0, 150.0], [60.0, 120.0]],
+        solar_prob=1.0,
+        initial_energy=1200.0,
+        energy_resume=1150.0,
+        **ALWAYS_ARRIVE,
+        **RELIABLE,
+    )
+    env = make_env(1, **cfg)
+    ref = NumpyUAVEnv(env.config, np.array(cfg["sensor_positions"]))
+    td, obs = env.reset(), ref.reset()
+    np.testing.assert_allclose(td[K.OBSERVATION][0].numpy(), obs, atol=1e-6)
+    restoring = []
+    for speed, turn, schedule, offload in SCRIPT * 3:  # the battery runs low: restoring too
+        td = step(env, td, speed=speed, turn=turn, schedule=schedule, offload=offload)
+        obs, reward, _ = ref.step(np.array([speed, turn]), schedule, offload)
+        np.testing.assert_allclose(td[K.OBSERVATION][0].numpy(), obs, rtol=1e-5, atol=1e-5)
+        assert abs(td[K.REWARD].item() - reward) <= 1e-5 * max(1.0, abs(reward))
+        restoring.append(td[K.INFO_RESTORING].item())
+    assert any(restoring) and not all(restoring)
+
+
+def test_bench_cli_updates_only_its_section(tmp_path, capsys):
+    doc = tmp_path / "bench.md"
+    doc.write_text(f"# Benchmarks\n\nintro\n\n{START}\nold\n{END}\n\n## TRPO\nkept\n")
+    main(["env", "--batch-sizes", "1", "4", "--seconds", "0.01", "--write", str(doc)])
+    text = doc.read_text()
+    assert "old" not in text and "intro" in text and "## TRPO\nkept" in text
+    assert "| 4 |" in text and "numpy single env" in text and "Target at B" not in text
+    assert "env-steps/s" in capsys.readouterr().out
+    write_section(tmp_path / "new.md", f"{START}\nx\n{END}")
+    assert "## Env throughput" in (tmp_path / "new.md").read_text()

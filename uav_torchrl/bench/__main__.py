@@ -1,0 +1,97 @@
+"""``python -m uav_torchrl.bench env [--batch-sizes ...] [--seconds S] [--write FILE]``.
+
+Prints a markdown table of env-steps/s and, with ``--write``, replaces the section between
+``<!-- bench:env:start -->`` and ``<!-- bench:env:end -->`` of FILE with it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import shlex
+import sys
+from datetime import date
+from pathlib import Path
+
+import torch
+
+from uav_torchrl.bench.env_throughput import run
+from uav_torchrl.utils import tune_allocator
+
+START, END = "<!-- bench:env:start -->", "<!-- bench:env:end -->"
+
+
+def machine() -> str:
+    """CPU model, core count and library versions."""
+    model = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    import os
+
+    return (
+        f"{model}, {os.cpu_count()} cores, torch {torch.__version__} "
+        f"({torch.get_num_threads()} threads), Python {platform.python_version()}"
+    )
+
+
+def markdown(results: dict, command: str, tuned: bool, target_batch: int = 4096) -> str:
+    """The results as the benchmarks.md section."""
+    base = results["numpy"]
+    lines = [
+        START,
+        f"Measured {date.today().isoformat()} on {machine()}, device `{results['device']}`; "
+        f"glibc allocator tuned: {tuned}.",
+        "",
+        f"Command: `{command}`",
+        "",
+        "| batch B | env-steps/s through `env.step` | vs numpy single env |",
+        "|---:|---:|---:|",
+    ]
+    for b, rate in results["torch"].items():
+        lines.append(f"| {b} | {rate:,.0f} | {rate / base:,.1f}x |")
+    lines += [f"| numpy single env | {base:,.0f} | 1.0x |", ""]
+    if target_batch in results["torch"]:
+        rate = results["torch"][target_batch]
+        verdict = "met" if rate >= 2e6 and rate >= 100 * base else "NOT met"
+        lines.append(
+            f"Target at B = {target_batch} (>= 2,000,000 env-steps/s and >= 100x the "
+            f"numpy loop): **{verdict}** ({rate:,.0f}/s, {rate / base:,.0f}x)."
+        )
+    lines.append(END)
+    return "\n".join(lines)
+
+
+def write_section(path: Path, section: str) -> None:
+    text = path.read_text() if path.exists() else "# Benchmarks\n"
+    if START in text and END in text:
+        head, rest = text.split(START, 1)
+        text = head + section + rest.split(END, 1)[1]
+    else:
+        text = text.rstrip() + "\n\n## Env throughput\n\n" + section + "\n"
+    path.write_text(text)
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(prog="python -m uav_torchrl.bench")
+    parser.add_argument("what", choices=["env"], help="what to benchmark")
+    parser.add_argument("--batch-sizes", type=int, nargs="+", default=[1, 64, 1024, 4096, 16384])
+    parser.add_argument("--seconds", type=float, default=3.0, help="time per measurement")
+    parser.add_argument("--device", default="cpu")
+    parser.add_argument("--write", type=Path, help="markdown file whose bench section to update")
+    args = parser.parse_args(argv)
+    tuned = tune_allocator()
+    results = run(args.batch_sizes, args.seconds, args.device)
+    command = "python -m uav_torchrl.bench " + shlex.join(sys.argv[1:] if argv is None else argv)
+    section = markdown(results, command, tuned)
+    print(section)
+    if args.write:
+        write_section(args.write, section)
+
+
+if __name__ == "__main__":
+    main()
