@@ -1,9 +1,10 @@
-# python -m uav_torchrl.evaluate [policy=greedy|random|idle] [env.<field>=...] [eval.episodes=...]
+# python -m uav_torchrl.evaluate [policy=greedy|random|idle | checkpoint=PATH] [env.<field>=...] [eval.episodes=...]
 defaults:
   - env: uav
   - policy: greedy
   - _self_
 
+checkpoint: null             # a train run's checkpoints/last.pt: evaluate that agent instead of `policy`
 seed: 0                      # env and policy seed
 device: cpu                  # where the env runs (cpu or cuda)
 

@@ -1,7 +1,9 @@
-"""Evaluate a policy on a batched env: ``python -m uav_torchrl.evaluate policy=greedy``.
+"""Evaluate a policy on a batched env: ``python -m uav_torchrl.evaluate policy=greedy`` or a
+trained agent with ``checkpoint=RUN_DIR/checkpoints/last.pt``.
 
 Prints a table and writes ``eval.json`` (``{"policy", "episodes", "metrics", "env"}``) to
-``eval.output`` or the run dir.
+``eval.output`` or the run dir. With a checkpoint the env is the one the agent was trained on,
+changed by any ``env.<field>=...`` given on the command line.
 """
 
 from __future__ import annotations
@@ -13,26 +15,47 @@ import hydra
 import torch
 from hydra.core.hydra_config import HydraConfig
 from hydra.utils import instantiate
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 
+from uav_torchrl.training.checkpoint import CheckpointError, load_checkpoint
 from uav_torchrl.training.evaluation import evaluate_policy, evaluation_report, format_table
 from uav_torchrl.utils import tune_allocator
 
 
-def run(cfg: DictConfig, policy_name: str, output_dir: Path) -> dict:
+def build_policy(cfg: DictConfig, env_overrides: list[str]):
+    """``(env, policy, name)``: a heuristic from ``cfg.policy``, or the agent of
+    ``cfg.checkpoint`` on its training env with ``env_overrides`` (``env.key=value``) applied."""
+    num_envs = min(cfg.eval.episodes, cfg.eval.num_envs)
+    if not cfg.get("checkpoint"):
+        env = instantiate(cfg.env, batch_size=[num_envs], seed=cfg.seed, device=cfg.device)
+        return env, instantiate(cfg.policy, env=env), None
+    payload = load_checkpoint(Path(cfg.checkpoint))
+    saved = OmegaConf.create(payload["config"])
+    env_cfg = OmegaConf.merge(saved.env, OmegaConf.from_dotlist(
+        [o.removeprefix("env.") for o in env_overrides if o.startswith("env.")]))  # fmt: skip
+    env = instantiate(env_cfg, batch_size=[num_envs], seed=cfg.seed, device=cfg.device)
+    agent = instantiate(saved.agent, env=env, device=cfg.device)
+    try:
+        agent.load_checkpoint_state(payload["agent"])
+    except (RuntimeError, KeyError) as err:
+        raise CheckpointError(f"{cfg.checkpoint} does not fit env {dict(env_cfg)}: {err}") from err
+    return env, agent.policy, payload.get("name", "agent")
+
+
+def run(cfg: DictConfig, policy_name: str, output_dir: Path,
+        env_overrides: list[str] | None = None) -> dict:  # fmt: skip
     """Builds env and policy from ``cfg``, evaluates and writes the report; returns it."""
     torch.manual_seed(cfg.seed)
-    num_envs = min(cfg.eval.episodes, cfg.eval.num_envs)
-    env = instantiate(cfg.env, batch_size=[num_envs], seed=cfg.seed, device=cfg.device)
-    policy = instantiate(cfg.policy, env=env)
-    metrics = evaluate_policy(
-        env, policy, cfg.eval.episodes, env.config.horizon, deterministic=cfg.eval.deterministic
-    )
-    report = evaluation_report(policy_name, cfg.eval.episodes, metrics, env.config.to_dict())
+    env, policy, trained = build_policy(cfg, env_overrides or [])
+    name = trained or policy_name
+    metrics = evaluate_policy(env, policy, cfg.eval.episodes, env.max_episode_steps,
+                              deterministic=cfg.eval.deterministic)  # fmt: skip
+    env_dict = env.config.to_dict() if hasattr(env, "config") else OmegaConf.to_container(cfg.env)
+    report = evaluation_report(name, cfg.eval.episodes, metrics, env_dict)
     path = Path(cfg.eval.output) if cfg.eval.output else output_dir / "eval.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(report, indent=2))
-    print(format_table({policy_name: metrics}))
+    print(format_table({name: metrics}))
     print(f"wrote {path}")
     return report
 
@@ -41,7 +64,7 @@ def run(cfg: DictConfig, policy_name: str, output_dir: Path) -> dict:
 def main(cfg: DictConfig) -> None:
     tune_allocator()
     hc = HydraConfig.get()
-    run(cfg, hc.runtime.choices["policy"], Path(hc.runtime.output_dir))
+    run(cfg, hc.runtime.choices["policy"], Path(hc.runtime.output_dir), list(hc.overrides.task))
 
 
 if __name__ == "__main__":

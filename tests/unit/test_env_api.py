@@ -140,3 +140,14 @@ def test_cuda_rollout_matches_specs():
     check_env_specs(env)
     td = env.rollout(100, greedy_policy(env), break_when_any_done=False)
     assert td.device.type == "cuda" and td["next", K.DONE][:, -1].all()
+
+
+def test_actions_of_other_dtypes_and_shapes_are_accepted():
+    env = make_env(3)
+    td = env.reset()
+    td.set(K.MOVE, torch.tensor([[10.0, 0.1]] * 3, dtype=torch.float64))
+    td.set(K.SCHEDULE, torch.tensor([[1], [2], [0]], dtype=torch.int32))
+    td.set(K.OFFLOAD, torch.tensor([1, 0, 1], dtype=torch.int32))
+    nxt = env.step(td)["next"]
+    assert nxt[K.POSITION].dtype == torch.float32 and nxt[K.SPEED].eq(10.0).all()
+    assert env.full_observation_spec.is_in(nxt.select(*env.full_observation_spec.keys(True, True)))

@@ -120,6 +120,11 @@ class UAVDataCollectionEnv(EnvBase):
         return self.batch_size[0]
 
     @property
+    def max_episode_steps(self) -> int:
+        """Episode length ``T`` (every episode lasts exactly ``T`` slots)."""
+        return self.config.horizon
+
+    @property
     def tasks(self) -> Task:
         """The tasks in play, a :class:`Task` of batch size ``[B]``."""
         return self._tasks
@@ -241,9 +246,9 @@ class UAVDataCollectionEnv(EnvBase):
         cfg, c, s = self.config, self._c, self._state
         if s is None:
             raise RuntimeError("UAVDataCollectionEnv.step called before reset()")
-        move = tensordict.get(K.MOVE)
-        schedule = tensordict.get(K.SCHEDULE).reshape(self.num_envs, 1)
-        offload = tensordict.get(K.OFFLOAD).reshape(self.num_envs, 1)
+        move = tensordict.get(K.MOVE).to(torch.float32)  # no-op for the spec's dtypes
+        schedule = tensordict.get(K.SCHEDULE).reshape(self.num_envs, 1).long()
+        offload = tensordict.get(K.OFFLOAD).reshape(self.num_envs, 1).long()
         self._check_discrete(schedule, offload)
         bits, u = self._draw()
         working = s["mode"].bool()  # [B, 1]
@@ -399,6 +404,14 @@ class UAVDataCollectionEnv(EnvBase):
         # Every entry is built here with batch shape [B] on the env's device, so the checks of the
         # public constructor (about 10x the cost of a step's arithmetic at small B) are skipped.
         return TensorDict._new_unsafe(entries, batch_size=self.batch_size, device=self.device)
+
+    def get_rng_state(self) -> Tensor:
+        """The state of the env's generator (for checkpoints)."""
+        return self._generator.get_state()
+
+    def set_rng_state(self, state: Tensor) -> None:
+        """Restores :meth:`get_rng_state`'s value."""
+        self._generator.set_state(state)
 
     def _set_seed(self, seed: int | None) -> None:
         self._generator.manual_seed(int(seed))

@@ -37,6 +37,22 @@ def episode_metrics(rollout: TensorDictBase) -> dict[str, torch.Tensor]:
     }
 
 
+def first_episode_return(rollout: TensorDictBase) -> torch.Tensor:
+    """Undiscounted return ``[E]`` of each row's first episode in a ``[E, T]`` rollout (the whole
+    row when it never ends)."""
+    nxt = rollout.get("next")
+    done = nxt.get(K.DONE).float()
+    before_end = (done.cumsum(-2) - done) == 0  # up to and including the first done step
+    return (nxt.get(K.REWARD) * before_end).sum((-2, -1))
+
+
+def rollout_metrics(rollout: TensorDictBase) -> dict[str, torch.Tensor]:
+    """The UAV metrics when the rollout has the UAV state keys, else only ``return``."""
+    if ("next", *K.AOI) in rollout.keys(True):
+        return episode_metrics(rollout)
+    return {"return": first_episode_return(rollout)}
+
+
 def summarize(values: dict[str, torch.Tensor]) -> dict[str, dict[str, float]]:
     """``{"mean", "std", "n"}`` of each metric (sample std; 0 for a single episode)."""
     out = {}
@@ -59,22 +75,23 @@ def evaluate_policy(
     """Runs ``episodes`` whole episodes of ``max_steps`` slots, ``env.batch_size[0]`` at a time.
 
     Args:
-        env: a batched UAV env (its episodes last exactly ``max_steps`` slots).
+        env: a batched env; the UAV env's episodes last exactly ``max_steps`` slots, other envs'
+            episodes at most ``max_steps`` steps (each row's first episode counts).
         policy: a TensorDict module writing the env's action keys.
         episodes: how many episodes to run (the last batch is cut to fit).
-        max_steps: episode length ``T``.
+        max_steps: episode length ``T`` (the UAV env) or limit.
         deterministic: evaluate stochastic policies at their mode.
     """
     if episodes < 1:
         raise ValueError(f"eval.episodes={episodes} out of range: must be >= 1")
-    batches: dict[str, list[torch.Tensor]] = {m: [] for m in METRICS}
+    batches: dict[str, list[torch.Tensor]] = {}
     done = 0
     exploration = ExplorationType.DETERMINISTIC if deterministic else ExplorationType.RANDOM
     with set_exploration_type(exploration):
         while done < episodes:
             rollout = env.rollout(max_steps, policy, break_when_any_done=False)
-            for name, value in episode_metrics(rollout).items():
-                batches[name].append(value[: episodes - done].cpu())
+            for name, value in rollout_metrics(rollout).items():
+                batches.setdefault(name, []).append(value[: episodes - done].cpu())
             done += min(env.batch_size[0], episodes - done)
     return summarize({m: torch.cat(v) for m, v in batches.items()})
 

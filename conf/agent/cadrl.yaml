@@ -1,0 +1,14 @@
+# CADRL (paper IV-B.1): hybrid actor with a shared trunk, critic, GAE; the update rule is agent/loss.
+defaults:
+  - loss: trpo
+_target_: uav_torchrl.agents.cadrl.CADRL
+_convert_: all
+actor:
+  trunk_cells: [256, 256, 256] # shared trunk (paper: 3 x 256)
+  activation: relu
+  continuous: tanh_normal      # tanh_normal (within the bounds) | normal (the env clips)
+  discrete_head: factorized    # factorized (one softmax per leaf) | joint (paper: one softmax over 2(N+1))
+critic:
+  cells: [256, 256]            # paper: 2 x 256
+gamma: 0.99                    # discount
+lmbda: 0.95                    # GAE lambda

@@ -1,0 +1,13 @@
+# TRPO (Schulman et al. 2015) on the actor; the critic by Adam regression on GAE targets.
+_target_: uav_torchrl.agents.cadrl.TRPOUpdate
+_partial_: true
+max_kl: 0.01                 # epsilon, KL trust region
+damping: 0.1                 # Fisher damping in conjugate gradient
+cg_iters: 10                 # conjugate-gradient iterations
+backtrack_iters: 10          # line-search steps
+backtrack_coeff: 0.8         # step shrink per line-search step
+kl_constraint: per_head      # per_head (paper: each head within max_kl) | joint (sum of heads)
+critic_lr: 1.0e-3            # Adam learning rate of the critic
+critic_epochs: 5             # passes over the batch per iteration
+minibatch_size: 64           # J, critic minibatch
+normalize_advantage: true    # standardise GAE advantages over the batch

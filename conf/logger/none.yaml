@@ -1,0 +1,3 @@
+# Only <run dir>/metrics.csv.
+backend: none
+name: null

@@ -1,0 +1,8 @@
+# Tiny budget for tests, CI and docs (seconds).
+total_frames: 4000
+frames_per_batch: 1000
+num_envs: 10
+eval_interval: 2
+eval_episodes: 4
+checkpoint_interval: 1
+progress: false

@@ -1,0 +1,152 @@
+"""The train entry point: every config composes and builds, a smoke run leaves the promised run
+dir, a checkpoint resumes to the same metrics, and bad checkpoints are clear errors."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+import torch
+from hydra import compose, initialize_config_dir
+from hydra.utils import instantiate
+
+from tests.conftest import CONF_DIR
+from uav_torchrl.training.checkpoint import CheckpointError
+from uav_torchrl.training.experiment import Experiment
+from uav_torchrl.training.logging import read_rows
+
+NETS = ["trainer=smoke", "agent.actor.trunk_cells=[32,32]", "agent.critic.cells=[32]"]
+SMALL = [*NETS, "env.n_sensors=5", "logger=none"]
+
+
+def composed(*overrides):
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        return compose("config", overrides=list(overrides))
+
+
+@pytest.mark.parametrize(
+    "overrides",
+    [
+        ["agent/loss=trpo"], ["agent/loss=ppo"], ["agent.actor.discrete_head=joint"],
+        ["agent.actor.continuous=normal"], ["agent.loss.kl_constraint=joint"],
+        ["env=gym"], ["env=gym", "env.id=Pendulum-v1"], ["trainer=paper"], ["trainer=default"],
+        ["logger=csv"], ["logger=wandb"],
+    ],
+)  # fmt: skip
+def test_every_config_option_composes_and_builds(overrides):
+    cfg = composed(*overrides)
+    env = instantiate(cfg.env, batch_size=[2], seed=0, device="cpu")
+    agent = instantiate(cfg.agent, env=env, device="cpu")
+    td = env.rollout(3, agent.policy)
+    assert td.batch_size == (2, 3)
+
+
+def run(tmp_path, *overrides, name="run", base=SMALL):
+    cfg = composed(*base, *overrides)
+    return Experiment(cfg, tmp_path / name, name="cadrl")
+
+
+def test_smoke_run_leaves_metrics_checkpoint_and_eval_json(tmp_path):
+    report = run(tmp_path).run()
+    run_dir = tmp_path / "run"
+    rows = read_rows(run_dir / "metrics.csv", 10**9)
+    assert [r["iteration"] for r in rows] == [1, 2, 3, 4]
+    assert [r["frames"] for r in rows] == [1000, 2000, 3000, 4000]
+    for key in ("train/return", "train/cost", "loss/kl", "loss/critic", "time/fps",
+                "env/avg_aoi"):  # fmt: skip
+        assert key in rows[0], key
+    assert "eval/cost" in rows[1] and "eval/cost" not in rows[0]
+    ckpt = torch.load(run_dir / "checkpoints" / "last.pt", weights_only=True)
+    assert ckpt["iteration"] == 4 and ckpt["frames"] == 4000
+    saved = json.loads((run_dir / "eval.json").read_text())
+    assert saved["policy"] == "cadrl" and saved["episodes"] == 4 == report["episodes"]
+    assert {"cost", "avg_aoi", "avg_energy", "restoring_frac", "return"} <= set(saved["metrics"])
+
+
+def test_resume_gives_the_metrics_of_an_uninterrupted_run(tmp_path):
+    run(tmp_path, name="full").run()
+    run(tmp_path, "trainer.total_frames=2000", name="part").run()
+    resumed = composed(*SMALL, f"resume={tmp_path / 'part'}")
+    Experiment(resumed, tmp_path / "ignored", name="cadrl").run()
+
+    def rows(name):
+        return [{k: v for k, v in r.items() if not k.startswith("time/")}
+                for r in read_rows(tmp_path / name / "metrics.csv", 10**9)]  # fmt: skip
+
+    assert rows("part") == rows("full")
+    a = torch.load(tmp_path / "full" / "checkpoints" / "last.pt", weights_only=True)
+    b = torch.load(tmp_path / "part" / "checkpoints" / "last.pt", weights_only=True)
+    for key, value in a["agent"]["modules"].items():
+        torch.testing.assert_close(b["agent"]["modules"][key], value, rtol=0, atol=0)
+
+
+def test_corrupt_and_mismatched_checkpoints_are_clear_errors(tmp_path):
+    run(tmp_path, "trainer.total_frames=1000").run()
+    ckpt = tmp_path / "run" / "checkpoints" / "last.pt"
+    with pytest.raises(CheckpointError, match=r"agent.critic.cells"):
+        Experiment(composed(*SMALL, "agent.critic.cells=[16]", f"resume={tmp_path / 'run'}"),
+                   tmp_path / "x")  # fmt: skip
+    ckpt.write_bytes(ckpt.read_bytes()[:100])
+    with pytest.raises(CheckpointError, match="corrupt"):
+        Experiment(composed(*SMALL, f"resume={tmp_path / 'run'}"), tmp_path / "x")
+    with pytest.raises(CheckpointError, match="does not exist"):
+        Experiment(composed(*SMALL, f"resume={tmp_path / 'nothing'}"), tmp_path / "x")
+
+
+@pytest.mark.parametrize(("name", "value"), [("frames_per_batch", 0), ("num_envs", 3),
+                                             ("eval_episodes", -1)])  # fmt: skip
+def test_bad_trainer_values_are_clear_errors(tmp_path, name, value):
+    with pytest.raises(ValueError, match=f"trainer.{name}|trainer.frames_per_batch"):
+        run(tmp_path, f"trainer.{name}={value}")
+
+
+def test_ppo_loss_swaps_from_the_command_line(tmp_path):
+    run(tmp_path, "agent/loss=ppo", "trainer.total_frames=2000", "agent.loss.epochs=2").run()
+    rows = read_rows(tmp_path / "run" / "metrics.csv", 10**9)
+    assert "loss/objective" in rows[0] and "loss/kl" not in rows[0]
+
+
+def test_gym_task_trains_and_reports_return(tmp_path):
+    run(tmp_path, "env=gym", "trainer.total_frames=2000", base=[*NETS, "logger=none"]).run()
+    saved = json.loads((tmp_path / "run" / "eval.json").read_text())
+    assert set(saved["metrics"]) == {"return"} and saved["env"]["id"] == "CartPole-v1"
+
+
+def test_cli_with_wandb_offline_and_sigterm_then_resume(tmp_path):
+    run_dir = tmp_path / "cli"
+    env = {**os.environ, "HOME": str(tmp_path / "home")}  # wandb must not write to ~
+    args = [sys.executable, "-m", "uav_torchrl.train", *NETS, "env.n_sensors=5", "logger=wandb",
+            "trainer.total_frames=20000", f"hydra.run.dir={run_dir}"]  # fmt: skip
+    proc = subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    ckpt = run_dir / "checkpoints" / "last.pt"
+    deadline = time.time() + 120
+    while not ckpt.exists() and time.time() < deadline:
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGTERM)
+    out = proc.communicate(timeout=120)[0].decode()
+    assert proc.returncode == 0, out
+    stopped = torch.load(ckpt, weights_only=True)["frames"]
+    assert 0 < stopped < 20000
+    assert (run_dir / ".hydra" / "config.yaml").exists() and (run_dir / "eval.json").exists()
+    assert list((run_dir / "wandb").rglob("*.wandb")), "wandb wrote no offline run"
+    assert not (tmp_path / "home" / ".cache" / "wandb").exists()
+    subprocess.run([*args[:-2], "trainer.total_frames=" + str(stopped + 1000),
+                    f"resume={run_dir}", f"hydra.run.dir={tmp_path / 'resumed'}"],
+                   env=env, check=True, capture_output=True)  # fmt: skip
+    assert torch.load(ckpt, weights_only=True)["frames"] == stopped + 1000
+
+
+def test_evaluate_cli_runs_a_checkpoint_on_its_env(tmp_path):
+    from uav_torchrl.evaluate import run as evaluate
+
+    run(tmp_path, "trainer.total_frames=1000").run()
+    ckpt = tmp_path / "run" / "checkpoints" / "last.pt"
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        cfg = compose("evaluate", overrides=[f"checkpoint={ckpt}", "eval.episodes=3",
+                                             f"eval.output={tmp_path}/ev.json"])  # fmt: skip
+    report = evaluate(cfg, "greedy", tmp_path, ["env.sample_rate=0.3"])
+    assert report["policy"] == "cadrl" and report["episodes"] == 3
+    assert report["env"]["n_sensors"] == 5 and report["env"]["sample_rate"] == 0.3

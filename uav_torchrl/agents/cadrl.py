@@ -1,0 +1,195 @@
+"""CADRL (paper IV-B.1, SPEC 4): the spec-driven hybrid actor, a critic, GAE, and an update rule.
+
+The update rule is the ``agent/loss`` config choice: :class:`TRPOUpdate` (the paper: TRPO on the
+actor heads, the critic by Adam regression on GAE targets in minibatches) or :class:`PPOUpdate`
+(TorchRL's ``ClipPPOLoss`` on the same actor and critic), so a loss swaps from the command line.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import torch
+from tensordict import TensorDictBase
+from torch import nn
+from torchrl.envs import EnvBase
+from torchrl.objectives import ClipPPOLoss, ValueEstimators
+
+from uav_torchrl.envs import keys as K
+from uav_torchrl.modules import make_actor, make_critic
+from uav_torchrl.objectives import TRPOLoss
+from uav_torchrl.objectives.functional import explained_variance
+
+
+def _minibatches(n: int, size: int, device: torch.device) -> list[torch.Tensor]:
+    """A random partition of ``range(n)`` into chunks of ``size`` (torch's global RNG)."""
+    return list(torch.randperm(n, device=device).split(size))
+
+
+def _normalized(advantage: torch.Tensor) -> torch.Tensor:
+    return (advantage - advantage.mean()) / (advantage.std() + 1e-8)
+
+
+class TRPOUpdate:
+    """One TRPO iteration on an on-policy batch ``[B, T]`` (Schulman et al., 2015): GAE, the
+    natural-gradient actor step with a KL line search, then ``critic_epochs`` of Adam on the
+    critic in minibatches of ``minibatch_size``.
+
+    Args:
+        actor, critic: the agent's modules.
+        gamma, lmbda: GAE discount and lambda.
+        max_kl, damping, cg_iters, backtrack_iters, backtrack_coeff, kl_constraint: TRPO options
+            (see :class:`~uav_torchrl.objectives.TRPOLoss`).
+        critic_lr, critic_epochs, minibatch_size: the critic's regression.
+        normalize_advantage: standardise advantages over the batch before the actor step.
+    """
+
+    def __init__(
+        self, actor: nn.Module, critic: nn.Module, *, gamma: float = 0.99, lmbda: float = 0.95,
+        max_kl: float = 0.01, damping: float = 0.1, cg_iters: int = 10, backtrack_iters: int = 10,
+        backtrack_coeff: float = 0.8, kl_constraint: str = "joint", critic_lr: float = 1e-3,
+        critic_epochs: int = 5, minibatch_size: int = 64, normalize_advantage: bool = True,
+    ) -> None:  # fmt: skip
+        self.loss = TRPOLoss(
+            actor, critic, max_kl=max_kl, damping=damping, cg_iters=cg_iters,
+            backtrack_iters=backtrack_iters, backtrack_coeff=backtrack_coeff,
+            kl_constraint=kl_constraint,
+        )  # fmt: skip
+        self.loss.make_value_estimator(ValueEstimators.GAE, gamma=gamma, lmbda=lmbda)
+        self.critic = critic
+        self.optimizer = torch.optim.Adam(critic.parameters(), lr=critic_lr)
+        self.critic_epochs, self.minibatch_size = critic_epochs, minibatch_size
+        self.normalize_advantage = normalize_advantage
+
+    def __call__(self, batch: TensorDictBase) -> dict[str, float]:
+        with torch.no_grad():
+            self.loss.value_estimator(batch)
+        flat = batch.reshape(-1)
+        actor_batch = flat.clone(False)
+        if self.normalize_advantage:
+            actor_batch.set("advantage", _normalized(flat.get("advantage")))
+        info = self.loss.update_actor(actor_batch)
+        metrics = {f"loss/{k}": float(v) for k, v in info.items()}
+        metrics.update(self._fit_critic(flat))
+        return metrics
+
+    def _fit_critic(self, flat: TensorDictBase) -> dict[str, float]:
+        losses = []
+        for _ in range(self.critic_epochs):
+            for idx in _minibatches(flat.numel(), self.minibatch_size, flat.device):
+                loss = self.loss.critic_loss(flat[idx])
+                self.optimizer.zero_grad(set_to_none=True)
+                loss.backward()
+                self.optimizer.step()
+                losses.append(loss.detach())
+        with torch.no_grad():
+            values = self.critic(flat.select("observation").clone()).get("state_value")
+        ev = explained_variance(values, flat.get("value_target"))
+        return {
+            "loss/critic": torch.stack(losses).mean().item(),
+            "loss/explained_variance": float(ev),
+        }
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"critic_optimizer": self.optimizer.state_dict()}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.optimizer.load_state_dict(state["critic_optimizer"])
+
+
+class PPOUpdate:
+    """Clipped PPO (TorchRL ``ClipPPOLoss``) on the same actor and critic: ``epochs`` passes of
+    Adam over minibatches of the on-policy batch.
+
+    Args:
+        actor, critic: the agent's modules.
+        gamma, lmbda: GAE discount and lambda.
+        clip_epsilon, entropy_coef, critic_coef: ``ClipPPOLoss`` options.
+        lr, epochs, minibatch_size, max_grad_norm: the optimisation.
+        normalize_advantage: standardise advantages per minibatch (ClipPPOLoss's option).
+    """
+
+    def __init__(
+        self, actor: nn.Module, critic: nn.Module, *, gamma: float = 0.99, lmbda: float = 0.95,
+        clip_epsilon: float = 0.2, entropy_coef: float = 0.0, critic_coef: float = 0.5,
+        lr: float = 3e-4, epochs: int = 10, minibatch_size: int = 64, max_grad_norm: float = 0.5,
+        normalize_advantage: bool = True,
+    ) -> None:  # fmt: skip
+        self.loss = ClipPPOLoss(
+            actor, critic, clip_epsilon=clip_epsilon, entropy_bonus=entropy_coef > 0,
+            entropy_coeff=entropy_coef, critic_coeff=critic_coef,
+            normalize_advantage=normalize_advantage,
+        )  # fmt: skip
+        self.loss.make_value_estimator(ValueEstimators.GAE, gamma=gamma, lmbda=lmbda)
+        self.optimizer = torch.optim.Adam(self.loss.parameters(), lr=lr)
+        self.epochs, self.minibatch_size, self.max_grad_norm = epochs, minibatch_size, max_grad_norm
+
+    def __call__(self, batch: TensorDictBase) -> dict[str, float]:
+        sums: dict[str, float] = {}
+        count = 0
+        for _ in range(self.epochs):
+            with torch.no_grad():
+                self.loss.value_estimator(batch)
+            flat = batch.reshape(-1)
+            for idx in _minibatches(flat.numel(), self.minibatch_size, flat.device):
+                out = self.loss(flat[idx])
+                total = sum(v for k, v in out.items() if k.startswith("loss_"))
+                self.optimizer.zero_grad(set_to_none=True)
+                total.backward()
+                torch.nn.utils.clip_grad_norm_(self.loss.parameters(), self.max_grad_norm)
+                self.optimizer.step()
+                for k, v in out.items():
+                    if v.numel() == 1:
+                        sums[k] = sums.get(k, 0.0) + float(v.detach())
+                count += 1
+        return {f"loss/{k.removeprefix('loss_')}": v / count for k, v in sums.items()}
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"optimizer": self.optimizer.state_dict()}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.optimizer.load_state_dict(state["optimizer"])
+
+
+class CADRL(nn.Module):
+    """The compound-action agent: actor (shared trunk, one head per action leaf), critic and an
+    update rule built by ``loss`` (a partial of :class:`TRPOUpdate` or :class:`PPOUpdate`).
+
+    Args:
+        env: the training env (its action and observation specs shape the networks).
+        loss: builds the update rule from ``actor=`` and ``critic=`` (plus ``gamma``, ``lmbda``).
+        actor: keyword options of :func:`~uav_torchrl.modules.make_actor`.
+        critic: keyword options of :func:`~uav_torchrl.modules.make_critic`.
+        gamma, lmbda: GAE parameters (paper Table II: 0.99 and 0.95).
+        device: where the networks live.
+    """
+
+    def __init__(
+        self, env: EnvBase, loss: Callable[..., Any], actor: dict | None = None,
+        critic: dict | None = None, gamma: float = 0.99, lmbda: float = 0.95,
+        device: str | torch.device = "cpu",
+    ) -> None:  # fmt: skip
+        super().__init__()
+        obs_dim = env.observation_spec[K.OBSERVATION].shape[-1]
+        mask_key = K.SCHEDULE_MASK if K.SCHEDULE_MASK in env.observation_spec else None
+        self.actor = make_actor(env.full_action_spec_unbatched, obs_dim, mask_key=mask_key,
+                                device=device, **(actor or {}))  # fmt: skip
+        self.critic = make_critic(obs_dim, device=device, **(critic or {}))
+        self.rule = loss(actor=self.actor, critic=self.critic, gamma=gamma, lmbda=lmbda)
+
+    @property
+    def policy(self) -> nn.Module:
+        """The exploration policy the collector runs (and, in deterministic mode, evaluation)."""
+        return self.actor
+
+    def update(self, batch: TensorDictBase) -> dict[str, float]:
+        """One training iteration on a collected batch; returns ``loss/...`` metrics."""
+        return self.rule(batch)
+
+    def checkpoint_state(self) -> dict[str, Any]:
+        return {"modules": self.state_dict(), "optimizers": self.rule.state_dict()}
+
+    def load_checkpoint_state(self, state: dict[str, Any]) -> None:
+        self.load_state_dict(state["modules"])
+        self.rule.load_state_dict(state["optimizers"])

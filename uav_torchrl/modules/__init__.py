@@ -1,0 +1,22 @@
+"""Actor and critic networks of the learning agents (SPEC 4)."""
+
+from uav_torchrl.modules.actor import (
+    JointCategorical,
+    JointCompositeDistribution,
+    action_leaves,
+    log_prob_key,
+    make_actor,
+)
+from uav_torchrl.modules.critic import make_critic
+from uav_torchrl.modules.networks import PolicyNetwork, make_mlp
+
+__all__ = [
+    "JointCategorical",
+    "JointCompositeDistribution",
+    "PolicyNetwork",
+    "action_leaves",
+    "log_prob_key",
+    "make_actor",
+    "make_critic",
+    "make_mlp",
+]

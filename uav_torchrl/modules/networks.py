@@ -1,0 +1,188 @@
+"""Networks of the actor and critic: MLPs and the multi-head policy network (SPEC 4, paper IV-B.1:
+a shared trunk then one output layer per action component).
+
+Every layer has an explicit ``in_features`` (no lazy layers), so the parameters exist at
+construction and work with functional calls, ``vmap`` and flat-parameter updates (TRPO).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Literal
+
+import torch
+from tensordict import NestedKey
+from torch import Tensor, nn
+from torch.nn import functional as F
+from torchrl.modules import MLP
+
+ACTIVATIONS: dict[str, type[nn.Module]] = {"relu": nn.ReLU, "tanh": nn.Tanh, "elu": nn.ELU}
+
+ScaleType = Literal["param", "state"]
+
+# Output layers start near zero, so the first policy is close to uniform over the discrete choices
+# and centred in the continuous box (Andrychowicz et al. 2021, "What matters in on-policy RL").
+_HEAD_GAIN = 0.01
+_MIN_SCALE = 1e-4
+
+
+def activation_class(name: str) -> type[nn.Module]:
+    """The ``nn.Module`` class of an activation name (``"relu"``, ``"tanh"``, ``"elu"``)."""
+    if name not in ACTIVATIONS:
+        raise ValueError(f"activation={name!r} unknown: choose one of {sorted(ACTIVATIONS)}")
+    return ACTIVATIONS[name]
+
+
+def make_mlp(
+    in_features: int,
+    cells: Sequence[int],
+    *,
+    out_features: int | None = None,
+    activation: str = "relu",
+    device: torch.device | str | None = None,
+) -> MLP:
+    """An MLP ``in_features -> cells -> out_features``; with ``out_features=None`` its output is
+    the last hidden layer, activated (a trunk)."""
+    cells = list(cells)
+    if not cells or min(cells) < 1:
+        raise ValueError(f"cells={cells} must be a non-empty list of positive widths")
+    last = out_features is None
+    return MLP(
+        in_features=in_features,
+        out_features=cells[-1] if last else out_features,
+        num_cells=cells[:-1] if last else cells,
+        activation_class=activation_class(activation),
+        activate_last_layer=last,
+        device=device,
+    )
+
+
+@dataclass(frozen=True)
+class ContinuousHead:
+    """A diagonal-Gaussian head of ``size`` dims. With ``low``/``high`` its outputs are mapped
+    affinely onto the box (loc starts at the centre, scale is in units of the half-width)."""
+
+    name: str
+    size: int
+    low: Tensor | None = None
+    high: Tensor | None = None
+
+
+@dataclass(frozen=True)
+class CategoricalHead:
+    """A categorical head: ``size`` logits."""
+
+    name: str
+    size: int
+
+
+Head = ContinuousHead | CategoricalHead
+
+
+class GaussianParams(nn.Module):
+    """Loc and scale of a diagonal Gaussian.
+
+    ``scale="param"``: a learned state-independent log-std vector, as in TRPO (Schulman et al.
+    2015, sec. 8); ``"state"``: ``softplus(x + b) + 1e-4`` from the features, ``b`` chosen so the
+    initial scale is ``init_scale`` (torchrl's biased softplus).
+    """
+
+    def __init__(self, in_features: int, head: ContinuousHead, scale: ScaleType, init_scale: float):
+        super().__init__()
+        if scale not in ("param", "state"):
+            raise ValueError(f"scale={scale!r} must be 'param' or 'state'")
+        if init_scale <= 0:
+            raise ValueError(f"init_scale={init_scale} must be > 0")
+        self.loc = _small_linear(in_features, head.size)
+        self.log_scale = self.scale = None
+        if scale == "param":
+            self.log_scale = nn.Parameter(torch.full((head.size,), math.log(init_scale)))
+        else:
+            self.scale = _small_linear(in_features, head.size)
+            self.scale_bias = math.log(math.expm1(init_scale))  # softplus(bias) = init_scale
+        offset = torch.zeros(head.size) if head.low is None else (head.high + head.low) / 2
+        gain = torch.ones(head.size) if head.low is None else (head.high - head.low) / 2
+        self.register_buffer("offset", offset.float())
+        self.register_buffer("gain", gain.float())
+
+    def forward(self, features: Tensor) -> tuple[Tensor, Tensor]:
+        loc = self.loc(features)
+        if self.log_scale is not None:
+            scale = self.log_scale.exp().expand_as(loc)
+        else:
+            scale = F.softplus(self.scale(features) + self.scale_bias) + _MIN_SCALE
+        return self.offset + self.gain * loc, self.gain * scale
+
+
+class PolicyNetwork(nn.Module):
+    """Shared trunk, then one output layer per head (paper IV-B.1, theta^s then theta^d, theta^c).
+
+    ``forward(observation [*B, obs_dim])`` returns the heads' parameters flat, in the order of
+    :meth:`out_keys`: ``("params", name, "loc"|"scale")`` ``[*B, size]`` for a continuous head,
+    ``("params", name, "logits")`` ``[*B, size]`` for a categorical one.
+    """
+
+    def __init__(
+        self,
+        observation_dim: int,
+        heads: Sequence[Head],
+        *,
+        trunk_cells: Sequence[int] = (256, 256, 256),
+        activation: str = "relu",
+        scale: ScaleType = "param",
+        init_scale: float = 1.0,
+    ) -> None:
+        super().__init__()
+        self.heads = list(heads)
+        self.trunk = make_mlp(observation_dim, trunk_cells, activation=activation)
+        width = list(trunk_cells)[-1]
+        self.outputs = nn.ModuleDict(
+            {
+                h.name: GaussianParams(width, h, scale, init_scale)
+                if isinstance(h, ContinuousHead)
+                else _small_linear(width, h.size)
+                for h in self.heads
+            }
+        )
+
+    def out_keys(self) -> list[NestedKey]:
+        """The tensordict keys of the outputs, in order."""
+        keys: list[NestedKey] = []
+        for h in self.heads:
+            names = ("loc", "scale") if isinstance(h, ContinuousHead) else ("logits",)
+            keys.extend(("params", h.name, n) for n in names)
+        return keys
+
+    def forward(self, observation: Tensor) -> tuple[Tensor, ...]:
+        features = self.trunk(observation)
+        out: list[Tensor] = []
+        for h in self.heads:
+            value = self.outputs[h.name](features)
+            out.extend(value if isinstance(value, tuple) else (value,))
+        return tuple(out)
+
+
+class ProductMask(nn.Module):
+    """Mask of a product space from the mask of one factor: ``mask [*B, sizes[index]]`` ->
+    ``[*B, prod(sizes)]`` (row-major), true where that factor's value is allowed. With one factor
+    it is the identity."""
+
+    def __init__(self, sizes: Sequence[int], index: int) -> None:
+        super().__init__()
+        self.sizes, self.index = tuple(sizes), index
+
+    def forward(self, mask: Tensor) -> Tensor:
+        shape = [1] * len(self.sizes)
+        shape[self.index] = self.sizes[self.index]
+        batch = mask.shape[:-1]
+        return mask.reshape(*batch, *shape).expand(*batch, *self.sizes).flatten(-len(self.sizes))
+
+
+def _small_linear(in_features: int, out_features: int) -> nn.Linear:
+    layer = nn.Linear(in_features, out_features)
+    with torch.no_grad():
+        layer.weight.mul_(_HEAD_GAIN)
+        layer.bias.zero_()
+    return layer

@@ -1,0 +1,399 @@
+"""Trust Region Policy Optimization as a TorchRL ``LossModule`` (Schulman et al. 2015), with the
+per-head trust region of CADRL (paper IV-B.1, eqs. ``loss_discrete_actor``/``loss_continu_actor``).
+
+The actor step is not a gradient step, so :class:`TRPOLoss` has :meth:`TRPOLoss.update_actor`
+(natural gradient by conjugate gradient on the exact Fisher-vector product, scaled to the trust
+region, then a backtracking line search); ``forward`` returns the usual ``loss_*`` terms and
+diagnostics; the critic is regressed separately on the GAE targets with :meth:`critic_loss`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import torch
+import torch.distributions as D
+from tensordict import (
+    NestedKey,
+    TensorDict,
+    TensorDictBase,
+    TensorDictParams,
+    is_tensor_collection,
+    unravel_key,
+)
+from tensordict.nn import (
+    CompositeDistribution,
+    ProbabilisticTensorDictSequential,
+    TensorDictModule,
+)
+from torch import Tensor
+from torchrl.objectives import LossModule
+from torchrl.objectives.utils import ValueEstimators, dispatch_value_estimator
+
+from uav_torchrl.objectives.functional import (
+    backtracking_line_search,
+    conjugate_gradient,
+    explained_variance,
+    fisher_vector_product,
+    flat_grad,
+    get_flat_params,
+    set_flat_params,
+)
+
+KLConstraint = Literal["joint", "per_head"]
+
+
+def policy_heads(dist: D.Distribution) -> dict[str, D.Distribution]:
+    """The heads of a policy by name: the components of a ``CompositeDistribution`` named by the
+    last element of their key (``("action", "move") -> "move"``), or ``{"action": dist}``."""
+    if not isinstance(dist, CompositeDistribution):
+        return {"action": dist}
+    return {(k if isinstance(k, str) else k[-1]): d for k, d in dist.dists.items()}
+
+
+def head_kls(old: D.Distribution, new: D.Distribution) -> dict[str, Tensor]:
+    """Per-head analytic ``KL(old || new)`` ``[*B]``; their sum is the KL of the whole policy
+    (the heads are independent given the state). No KL is registered for the composite."""
+    new_heads = policy_heads(new)
+    return {name: D.kl_divergence(d, new_heads[name]) for name, d in policy_heads(old).items()}
+
+
+def head_entropies(dist: D.Distribution) -> dict[str, Tensor]:
+    """Per-head entropy ``[*B]``. A ``TanhNormal`` has no closed form: it gets the entropy of its
+    pre-squash Gaussian, deterministic and differentiable (the true one adds the expected
+    log-Jacobian of the squashing)."""
+    return {
+        name: d.base_dist.entropy() if isinstance(d, D.TransformedDistribution) else d.entropy()
+        for name, d in policy_heads(dist).items()
+    }
+
+
+class TRPOLoss(LossModule):
+    """TRPO (Schulman et al. 2015) for a (possibly composite) stochastic actor and a critic.
+
+    Args:
+        actor_network: a probabilistic actor (e.g. :func:`uav_torchrl.modules.make_actor`).
+        critic_network: ``V(s)`` writing ``"state_value"``.
+        max_kl: trust-region radius ``epsilon`` (SPEC 4: 0.01).
+        damping: added to the Fisher, ``F + damping I``, in CG and in the step scale.
+        cg_iters: conjugate-gradient iterations.
+        backtrack_iters, backtrack_coeff: line-search tries and shrink factor.
+        accept_ratio: minimum actual / expected improvement for a step to be accepted.
+        kl_constraint: ``"joint"``, the mean KL of the whole policy ``<= max_kl``; or
+            ``"per_head"``, the paper's constraint on each head: every head's KL ``<= max_kl`` in
+            the line search, the step scaled so that the largest per-head quadratic KL is
+            ``max_kl``.
+        critic_coef: weight of ``loss_critic``.
+        entropy_coef: weight of an entropy bonus in the surrogate (0: none).
+
+    Keys: the batch carries the actor's inputs, the action leaves, their log-probs at collection
+    (``sample_log_prob``, one key per leaf, summed), ``"advantage"`` and ``"value_target"``
+    (written by the GAE estimator when absent), shapes ``[*B]`` or ``[*B, 1]``. Advantages are
+    used as given: scaling them leaves the TRPO step unchanged (it is rescaled to the region).
+    """
+
+    @dataclass
+    class _AcceptedKeys:
+        """Tensordict keys of the loss (``set_keys`` changes them).
+
+        Attributes:
+            advantage: GAE advantage ``[*B, 1]``.
+            value_target: critic target ``[*B, 1]``.
+            value: critic output ``[*B, 1]``.
+            sample_log_prob: log-prob key(s) of the action at collection, one per leaf; the
+                joint log-prob is their sum. Set from the actor's ``log_prob_keys``.
+            action: action key(s). Set from the actor's ``dist_sample_keys``.
+            reward, done, terminated: used by the value estimator.
+        """
+
+        advantage: NestedKey = "advantage"
+        value_target: NestedKey = "value_target"
+        value: NestedKey = "state_value"
+        sample_log_prob: NestedKey | list[NestedKey] = "action_log_prob"
+        action: NestedKey | list[NestedKey] = "action"
+        reward: NestedKey = "reward"
+        done: NestedKey = "done"
+        terminated: NestedKey = "terminated"
+
+    default_keys = _AcceptedKeys
+    tensor_keys: _AcceptedKeys
+    default_value_estimator = ValueEstimators.GAE
+
+    actor_network: ProbabilisticTensorDictSequential
+    actor_network_params: TensorDictParams
+    target_actor_network_params: TensorDictParams
+    critic_network: TensorDictModule
+    critic_network_params: TensorDictParams
+    target_critic_network_params: TensorDictParams
+
+    def __init__(
+        self,
+        actor_network: ProbabilisticTensorDictSequential,
+        critic_network: TensorDictModule,
+        *,
+        max_kl: float = 0.01,
+        damping: float = 0.1,
+        cg_iters: int = 10,
+        backtrack_iters: int = 10,
+        backtrack_coeff: float = 0.8,
+        accept_ratio: float = 0.1,
+        kl_constraint: KLConstraint = "joint",
+        critic_coef: float = 1.0,
+        entropy_coef: float = 0.0,
+    ) -> None:
+        if kl_constraint not in ("joint", "per_head"):
+            raise ValueError(f"kl_constraint={kl_constraint!r} must be 'joint' or 'per_head'")
+        if max_kl <= 0 or damping < 0 or cg_iters < 1 or backtrack_iters < 1:
+            raise ValueError("need max_kl > 0, damping >= 0, cg_iters >= 1, backtrack_iters >= 1")
+        if not 0 < backtrack_coeff < 1:
+            raise ValueError(f"backtrack_coeff={backtrack_coeff} must be in (0, 1)")
+        super().__init__()
+        self._in_keys: list[NestedKey] | None = None
+        self.convert_to_functional(actor_network, "actor_network")
+        self.convert_to_functional(critic_network, "critic_network")
+        self.max_kl, self.damping, self.cg_iters = max_kl, damping, cg_iters
+        self.backtrack_iters, self.backtrack_coeff = backtrack_iters, backtrack_coeff
+        self.accept_ratio, self.kl_constraint = accept_ratio, kl_constraint
+        self.critic_coef, self.entropy_coef = critic_coef, entropy_coef
+        log_prob_keys, action_keys = actor_network.log_prob_keys, actor_network.dist_sample_keys
+        single = len(log_prob_keys) == 1
+        self.set_keys(
+            sample_log_prob=log_prob_keys[0] if single else log_prob_keys,
+            action=action_keys[0] if single else action_keys,
+        )
+
+    # -- keys and value estimator -------------------------------------------------------------
+    @property
+    def in_keys(self) -> list[NestedKey]:
+        if self._in_keys is None:
+            self._set_in_keys()
+        return self._in_keys
+
+    @property
+    def out_keys(self) -> list[NestedKey]:
+        return ["loss_objective", "loss_critic", "kl", "entropy", "explained_variance"]
+
+    def _set_in_keys(self) -> None:
+        keys, critic = self.tensor_keys, self.critic_network.in_keys
+        produced = [_as_tuple(k) for k in self.actor_network.out_keys]
+        actor = [  # "params" is read by the sampler but written by the actor itself
+            k for k in self.actor_network.in_keys if not any(_is_prefix(k, o) for o in produced)
+        ]
+        action, log_prob = _as_list(keys.action), _as_list(keys.sample_log_prob)
+        following = [*critic, keys.reward, keys.done, keys.terminated]
+        nested = [unravel_key(("next", k)) for k in following]
+        self._in_keys = list(dict.fromkeys([*actor, *critic, *action, *log_prob, *nested]))
+
+    def _forward_value_estimator_keys(self, **kwargs) -> None:
+        if self._value_estimator is not None:
+            keys = self.tensor_keys
+            self._value_estimator.set_keys(
+                advantage=keys.advantage, value_target=keys.value_target, value=keys.value,
+                reward=keys.reward, done=keys.done, terminated=keys.terminated,
+            )  # fmt: skip
+        self._set_in_keys()
+
+    def make_value_estimator(
+        self, value_type: ValueEstimators | None = None, **hyperparams
+    ) -> TRPOLoss:
+        """Builds the advantage estimator, by default GAE with ``gamma=0.99, lmbda=0.95`` (SPEC
+        4) on this loss's critic; ``hyperparams`` override the defaults."""
+        value_type, hp = self._prepare_value_estimator_kwargs(value_type, **hyperparams)
+        if value_type is None:
+            return self
+        dispatch_value_estimator(
+            self,
+            value_type,
+            supported={ValueEstimators.GAE, ValueEstimators.TDLambda, ValueEstimators.TD0},
+            **hp,
+        )
+        self._forward_value_estimator_keys()
+        return self
+
+    # -- pieces ---------------------------------------------------------------------------------
+    def _advantage(self, tensordict: TensorDictBase) -> Tensor:
+        """The advantage ``[*B, 1]`` or ``[*B]``, computed (and written) by the value estimator
+        when the batch has none."""
+        if self.tensor_keys.advantage not in tensordict.keys(True):
+            with torch.no_grad():
+                self.value_estimator(tensordict)
+        return tensordict.get(self.tensor_keys.advantage)
+
+    def _actor_params(self) -> list[Tensor]:
+        return [p for p in self.actor_network_params.values(True, True) if p.requires_grad]
+
+    def _dist(self, tensordict: TensorDictBase) -> D.Distribution:
+        with self.actor_network_params.to_module(self.actor_network):
+            inputs = tensordict.select(*self.actor_network.in_keys, strict=False)
+            return self.actor_network.get_dist(inputs)
+
+    def _log_prob(self, dist: D.Distribution, tensordict: TensorDictBase) -> Tensor:
+        """Joint log-prob of the batch's action ``[*B]``: the **sum** over the heads."""
+        if not isinstance(dist, CompositeDistribution):
+            return dist.log_prob(tensordict.get(self.tensor_keys.action))
+        log_prob = dist.log_prob(tensordict)  # one entry per leaf
+        if not is_tensor_collection(log_prob):
+            return log_prob
+        return sum(log_prob.values(include_nested=True, leaves_only=True))
+
+    def _stored_log_prob(self, tensordict: TensorDictBase) -> Tensor:
+        return sum(tensordict.get(k) for k in _as_list(self.tensor_keys.sample_log_prob))
+
+    def _critic_terms(self, tensordict: TensorDictBase) -> tuple[Tensor, Tensor]:
+        """``critic_coef * mean (V - V_target)^2`` (paper eq. ``critic-loss``) and ``V``."""
+        target = tensordict.get(self.tensor_keys.value_target)
+        with self.critic_network_params.to_module(self.critic_network):
+            out = self.critic_network(tensordict.select(*self.critic_network.in_keys))
+        value = out.get(self.tensor_keys.value)
+        return self.critic_coef * (value - target.reshape(value.shape)).pow(2).mean(), value
+
+    def critic_loss(self, tensordict: TensorDictBase) -> Tensor:
+        """The critic's regression loss on a (mini)batch with ``value_target``, for an optimizer
+        step of the critic alone (SPEC 4: Adam on minibatches of 64)."""
+        return self._critic_terms(tensordict)[0]
+
+    # -- loss -----------------------------------------------------------------------------------
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        """``loss_objective`` ``-mean(r A)`` with ``r = pi / pi_collect`` from the stored
+        log-probs, ``loss_critic``, (``loss_entropy`` when ``entropy_coef > 0``) and diagnostics:
+        ``kl`` (the estimator ``mean((r - 1) - log r)`` of ``KL(pi_collect || pi)``, Schulman
+        2020), ``entropy``, ``entropy_<head>`` and ``explained_variance``."""
+        advantage = self._advantage(tensordict)
+        dist = self._dist(tensordict)
+        log_ratio = self._log_prob(dist, tensordict) - self._stored_log_prob(tensordict)
+        ratio = log_ratio.exp()
+        loss_critic, value = self._critic_terms(tensordict)
+        target = tensordict.get(self.tensor_keys.value_target)
+        entropies = {k: v.mean() for k, v in head_entropies(dist).items()}
+        entropy = sum(entropies.values())
+        out = {
+            "loss_objective": -(ratio * advantage.reshape(ratio.shape)).mean(),
+            "loss_critic": loss_critic,
+            "kl": ((ratio - 1) - log_ratio).mean().detach(),
+            "entropy": entropy.detach(),
+            "explained_variance": explained_variance(value, target.reshape(value.shape)),
+            **{f"entropy_{k}": v.detach() for k, v in entropies.items()},
+        }
+        if self.entropy_coef:
+            out["loss_entropy"] = -self.entropy_coef * entropy
+        return TensorDict(out, batch_size=[])
+
+    # -- the TRPO step --------------------------------------------------------------------------
+    def update_actor(self, tensordict: TensorDictBase) -> TensorDictBase:
+        """One TRPO step of the actor on a batch (Schulman et al. 2015, sec. 6 and appendix C).
+
+        Maximises ``L(theta) = mean(exp(log pi_theta - log pi_old) A)`` (``log pi`` the sum over
+        the heads; ``pi_old`` the current policy, detached, so ``L = mean(A)`` at the start) subject
+        to the KL constraint: ``s = CG(F, g)``, full step ``sqrt(2 max_kl / s^T F s) s`` (per head,
+        see the class), then a backtracking line search keeping a step only when the surrogate
+        improves and the constraint holds; otherwise the parameters are restored. A zero
+        gradient (e.g. zero advantages) changes nothing.
+
+        Returns:
+            Scalars: ``kl`` and ``kl_<head>`` at the new parameters, ``surrogate_before``,
+            ``surrogate_after``, ``expected_improvement`` (linear, of the full step),
+            ``backtracks``, ``accepted`` (0/1), ``step_norm``, ``entropy``, ``entropy_<head>``.
+        """
+        td = tensordict.select(*self.in_keys, self.tensor_keys.advantage, strict=False)
+        advantage = self._advantage(tensordict).detach()
+        params = self._actor_params()
+        with torch.no_grad():
+            old = self._dist(td)
+            old_log_prob = self._log_prob(old, td)
+
+        def surrogate() -> tuple[Tensor, D.Distribution]:
+            new = self._dist(td)
+            ratio = (self._log_prob(new, td) - old_log_prob).exp()
+            value = (ratio * advantage.reshape(ratio.shape)).mean()
+            if self.entropy_coef:
+                value = value + self.entropy_coef * sum(
+                    h.mean() for h in head_entropies(new).values()
+                )
+            return value, new
+
+        value, _ = surrogate()
+        f0, g = value.item(), flat_grad(value, params)
+        x0 = get_flat_params(params)
+        step = self._full_step(td, old, params, g) if g.any() and g.isfinite().all() else None
+        if step is None:
+            return self._report(td, old, x0, x0, f0, f0, 0.0, 0, False)
+        expected = (g @ step).item()
+
+        def evaluate(x: Tensor) -> tuple[float, bool]:
+            set_flat_params(params, x)
+            with torch.no_grad():
+                value, new = surrogate()
+                return value.item(), self._feasible(head_kls(old, new))
+
+        result = backtracking_line_search(
+            evaluate, x0, step, expected, f0=f0, max_backtracks=self.backtrack_iters,
+            coeff=self.backtrack_coeff, accept_ratio=self.accept_ratio,
+        )  # fmt: skip
+        set_flat_params(params, result.params)
+        return self._report(
+            td, old, x0, result.params, f0, result.objective, expected, result.backtracks,
+            result.accepted,
+        )  # fmt: skip
+
+    def _full_step(
+        self, td: TensorDictBase, old: D.Distribution, params: list[Tensor], g: Tensor
+    ) -> Tensor | None:
+        """``beta s`` with ``s = (F + damping I)^-1 g`` by CG and ``beta`` such that the quadratic
+        KL ``1/2 beta^2 s^T (F + damping I) s`` is ``max_kl``; with ``per_head``, the largest of
+        the heads' quadratic KLs (each ``F_h + damping I``, ``F = sum_h F_h``) is ``max_kl``.
+        None when the curvature is not positive and finite."""
+        kls = {k: v.mean() for k, v in head_kls(old, self._dist(td)).items()}
+        fvp = fisher_vector_product(lambda: sum(kls.values()), params, self.damping)
+        s = conjugate_gradient(fvp, g, self.cg_iters)
+        if self.kl_constraint == "joint":
+            quadratic = 0.5 * s @ fvp(s)
+        else:
+            quadratic = max(
+                0.5 * s @ fisher_vector_product(lambda kl=kl: kl, params, self.damping)(s)
+                for kl in kls.values()
+            )
+        if not (quadratic > 0 and quadratic.isfinite()):
+            return None
+        return torch.sqrt(self.max_kl / quadratic) * s
+
+    def _feasible(self, kls: dict[str, Tensor]) -> bool:
+        means = [kl.mean() for kl in kls.values()]
+        if self.kl_constraint == "joint":
+            return bool(sum(means) <= self.max_kl)
+        return all(bool(kl <= self.max_kl) for kl in means)
+
+    @torch.no_grad()
+    def _report(
+        self, td: TensorDictBase, old: D.Distribution, x0: Tensor, x: Tensor, f0: float,
+        f: float, expected: float, backtracks: int, accepted: bool,
+    ) -> TensorDictBase:  # fmt: skip
+        new = self._dist(td)
+        kls = {k: v.mean() for k, v in head_kls(old, new).items()}
+        entropies = {k: v.mean() for k, v in head_entropies(new).items()}
+        out = {
+            "kl": sum(kls.values()),
+            "surrogate_before": f0,
+            "surrogate_after": f,
+            "expected_improvement": expected,
+            "backtracks": float(backtracks),
+            "accepted": float(accepted),
+            "step_norm": torch.linalg.vector_norm(x - x0),
+            "entropy": sum(entropies.values()),
+            **{f"kl_{k}": v for k, v in kls.items()},
+            **{f"entropy_{k}": v for k, v in entropies.items()},
+        }
+        return TensorDict({k: torch.as_tensor(v, dtype=torch.float32) for k, v in out.items()})
+
+
+def _as_list(key: NestedKey | list[NestedKey]) -> list[NestedKey]:
+    return list(key) if isinstance(key, list) else [key]
+
+
+def _as_tuple(key: NestedKey) -> tuple[str, ...]:
+    return (key,) if isinstance(key, str) else tuple(key)
+
+
+def _is_prefix(key: NestedKey, of: tuple[str, ...]) -> bool:
+    key = _as_tuple(key)
+    return len(key) < len(of) and of[: len(key)] == key

@@ -1,0 +1,87 @@
+"""Checkpoints: modules, optimizers, RNG states and counters in one ``torch.save`` file that
+loads with ``torch.load(weights_only=True)``; written atomically, validated on load."""
+
+from __future__ import annotations
+
+import os
+import random
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+FORMAT = "uav_torchrl-checkpoint-v1"
+REQUIRED = ("format", "iteration", "frames", "agent", "rng", "config")
+
+
+class CheckpointError(ValueError):
+    """A checkpoint that is missing, corrupt, or does not match the run."""
+
+
+def rng_state() -> dict[str, Any]:
+    """torch (CPU and CUDA), numpy and Python RNG states, in weights_only-safe types."""
+    state: dict[str, Any] = {"torch": torch.get_rng_state()}
+    if torch.cuda.is_available():
+        state["cuda"] = torch.cuda.get_rng_state_all()
+    np_state = np.random.get_state()
+    state["numpy"] = {"keys": torch.from_numpy(np_state[1].astype(np.int64)), "pos": np_state[2],
+                      "has_gauss": np_state[3], "cached": np_state[4]}  # fmt: skip
+    py = random.getstate()
+    state["python"] = {"version": py[0], "state": list(py[1]), "gauss": py[2]}
+    return state
+
+
+def set_rng_state(state: dict[str, Any]) -> None:
+    """Restores what :func:`rng_state` saved."""
+    torch.set_rng_state(state["torch"])
+    if "cuda" in state and torch.cuda.is_available():
+        torch.cuda.set_rng_state_all(state["cuda"])
+    n = state["numpy"]
+    np.random.set_state(("MT19937", n["keys"].numpy().astype(np.uint32), n["pos"],
+                         n["has_gauss"], n["cached"]))  # fmt: skip
+    p = state["python"]
+    random.setstate((p["version"], tuple(p["state"]), p["gauss"]))
+
+
+def save_checkpoint(path: Path, payload: dict[str, Any]) -> None:
+    """Writes ``payload`` (plus the format tag) to ``path`` atomically: a kill mid-write leaves the
+    previous checkpoint intact."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    torch.save({"format": FORMAT, **payload}, tmp)
+    os.replace(tmp, path)
+
+
+def load_checkpoint(path: Path) -> dict[str, Any]:
+    """Loads and checks a checkpoint; raises :class:`CheckpointError` naming the problem."""
+    if not path.is_file():
+        raise CheckpointError(f"checkpoint {path} does not exist")
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as err:  # torch raises several types for truncated or foreign files
+        raise CheckpointError(f"checkpoint {path} is corrupt or not a torch file: {err}") from err
+    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
+        raise CheckpointError(f"checkpoint {path} is not a {FORMAT} file")
+    missing = [k for k in REQUIRED if k not in payload]
+    if missing:
+        raise CheckpointError(f"checkpoint {path} lacks {missing}")
+    return payload
+
+
+def config_mismatch(saved: dict, current: dict, ignore: tuple[str, ...]) -> list[str]:
+    """Dotted keys whose values differ between two nested config dicts (``ignore`` prefixes are
+    skipped): a resumed run must train the same thing."""
+    out: list[str] = []
+
+    def walk(a: Any, b: Any, prefix: str) -> None:
+        if prefix and any(prefix == p or prefix.startswith(p + ".") for p in ignore):
+            return
+        if isinstance(a, dict) and isinstance(b, dict):
+            for key in sorted(set(a) | set(b)):
+                walk(a.get(key), b.get(key), f"{prefix}.{key}" if prefix else str(key))
+        elif a != b:
+            out.append(f"{prefix}: {a!r} (checkpoint) != {b!r} (now)")
+
+    walk(saved, current, "")
+    return out

@@ -1,0 +1,243 @@
+"""The training experiment: collect → update → log → evaluate → checkpoint, one iteration per
+on-policy batch of a TorchRL collector.
+
+It is the only training code that reads Hydra's config; everything it calls takes typed
+arguments. ``resume=RUN_DIR`` continues the run kept in that dir from ``checkpoints/last.pt``.
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import time
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import torch
+from hydra.utils import instantiate
+from omegaconf import DictConfig, OmegaConf
+from tensordict import TensorDictBase
+from torchrl.collectors import Collector
+from torchrl.envs import RewardSum, TransformedEnv
+from tqdm import tqdm
+
+from uav_torchrl.envs import UAVDataCollectionEnv
+from uav_torchrl.envs import keys as K
+from uav_torchrl.training.checkpoint import (
+    CheckpointError,
+    config_mismatch,
+    load_checkpoint,
+    rng_state,
+    save_checkpoint,
+    set_rng_state,
+)
+from uav_torchrl.training.evaluation import evaluate_policy, evaluation_report
+from uav_torchrl.training.logging import MetricsLogger, make_backend, read_rows
+
+# Config keys a resumed run may change (budgets, logging, where it runs).
+RESUMABLE = (
+    "resume",
+    "device",
+    "logger",
+    "trainer.total_frames",
+    "trainer.progress",
+    "trainer.eval_interval",
+    "trainer.checkpoint_interval",
+    "trainer.eval_episodes",
+)
+EPISODE_REWARD = "episode_reward"
+
+
+class Experiment:
+    """One training run.
+
+    Args:
+        cfg: the composed train config (``agent``, ``env``, ``trainer``, ``logger``, ``seed``,
+            ``device``, ``resume``).
+        run_dir: the output folder (Hydra's run dir); replaced by ``cfg.resume`` when resuming.
+        name: the agent's name in ``eval.json`` (the ``agent`` config choice).
+    """
+
+    def __init__(self, cfg: DictConfig, run_dir: Path, name: str = "agent") -> None:
+        self.cfg, self.name = cfg, name
+        self.run_dir = Path(cfg.resume) if cfg.get("resume") else Path(run_dir)
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        self.ckpt_path = self.run_dir / "checkpoints" / "last.pt"
+        self.iteration, self.frames, self._stop = 0, 0, False
+        self._setup()
+
+    # -- set-up -----------------------------------------------------------------------------------
+    def _setup(self) -> None:
+        """validate → seed → envs → agent → collector → logger → (resume) RNG states."""
+        checkpoint = self._validate()
+        torch.manual_seed(self.cfg.seed)
+        self._make_envs()
+        self.agent = instantiate(self.cfg.agent, env=self.env, device=self.cfg.device)
+        if checkpoint is not None:
+            self._restore_progress(checkpoint)
+        self._make_collector()
+        self._make_logger(checkpoint)
+        if checkpoint is not None:  # last: building the collector may draw random numbers
+            set_rng_state(checkpoint["rng"])
+            if "env_rng" in checkpoint and isinstance(self.env, UAVDataCollectionEnv):
+                self.env.set_rng_state(checkpoint["env_rng"])
+
+    def _validate(self) -> dict[str, Any] | None:
+        t = self.cfg.trainer
+        for name in ("total_frames", "frames_per_batch", "num_envs", "eval_interval",
+                     "checkpoint_interval", "eval_episodes"):  # fmt: skip
+            if not isinstance(t[name], int) or t[name] < 1:
+                raise ValueError(f"trainer.{name}={t[name]!r} out of range: must be an int >= 1")
+        if t.frames_per_batch % t.num_envs:
+            raise ValueError(
+                f"trainer.frames_per_batch={t.frames_per_batch} must be a multiple of "
+                f"trainer.num_envs={t.num_envs}"
+            )
+        if not self.cfg.get("resume"):
+            return None
+        checkpoint = load_checkpoint(self.ckpt_path)
+        diff = config_mismatch(checkpoint["config"], self._plain_config(), RESUMABLE)
+        if diff:
+            raise CheckpointError(f"{self.ckpt_path} was trained with another config: {diff}")
+        return checkpoint
+
+    def _make_envs(self) -> None:
+        cfg, t = self.cfg, self.cfg.trainer
+        self.env = instantiate(cfg.env, batch_size=[t.num_envs], seed=cfg.seed, device=cfg.device)
+        self.eval_env = instantiate(
+            cfg.env, batch_size=[t.eval_episodes], seed=cfg.seed + 1, device=cfg.device
+        )
+
+    def _make_collector(self) -> None:
+        t = self.cfg.trainer
+        env = TransformedEnv(self.env, RewardSum(in_keys=[K.REWARD], out_keys=[EPISODE_REWARD]))
+        batches = max(-(-(t.total_frames - self.frames) // t.frames_per_batch), 1)
+        self.collector = Collector(
+            env, self.agent.policy, frames_per_batch=t.frames_per_batch,
+            total_frames=batches * t.frames_per_batch, device=self.cfg.device,
+            auto_register_policy_transforms=False,
+        )  # fmt: skip
+
+    def _make_logger(self, checkpoint: dict[str, Any] | None) -> None:
+        lg = self.cfg.logger
+        run_id = checkpoint["run_id"] if checkpoint else f"{int(time.time())}-{self.cfg.seed}"
+        self.run_id = run_id
+        backend = make_backend(
+            lg.backend, self.run_dir, exp_name=lg.get("name") or self.run_dir.name,
+            config=self._plain_config(), project=lg.get("project", "uav_torchrl"),
+            mode=lg.get("mode", "offline"), run_id=run_id, group=lg.get("group"),
+        )  # fmt: skip
+        rows = (
+            read_rows(self.run_dir / "metrics.csv", checkpoint["iteration"]) if checkpoint else []
+        )
+        self.logger = MetricsLogger(self.run_dir, backend, rows)
+
+    def _restore_progress(self, checkpoint: dict[str, Any]) -> None:
+        self.iteration, self.frames = checkpoint["iteration"], checkpoint["frames"]
+        try:
+            self.agent.load_checkpoint_state(checkpoint["agent"])
+        except (RuntimeError, KeyError, ValueError) as err:
+            raise CheckpointError(f"{self.ckpt_path} does not fit this agent: {err}") from err
+
+    def _plain_config(self) -> dict[str, Any]:
+        return OmegaConf.to_container(self.cfg, resolve=True)  # type: ignore[return-value]
+
+    # -- loop -------------------------------------------------------------------------------------
+    def run(self) -> dict[str, Any]:
+        """Trains until ``trainer.total_frames`` (or a stop signal), then evaluates and writes
+        ``eval.json``; returns that report."""
+        t = self.cfg.trainer
+        bar = tqdm(total=t.total_frames, initial=self.frames, disable=not t.get("progress", True),
+                   unit="frames", dynamic_ncols=True)  # fmt: skip
+        start = time.perf_counter()
+        with self._stop_signals():
+            for batch in self.collector if self.frames < t.total_frames else ():
+                self.iteration += 1
+                self.frames += batch.numel()
+                metrics = {**self._train_metrics(batch), **self.agent.update(batch)}
+                if self.iteration % t.eval_interval == 0:
+                    metrics.update(self._evaluate(prefix="eval/"))
+                metrics["time/elapsed"] = time.perf_counter() - start
+                metrics["time/fps"] = self.frames / max(metrics["time/elapsed"], 1e-9)
+                self.logger.log(self.frames, self.iteration, metrics)
+                bar.update(batch.numel())
+                bar.set_postfix(
+                    {
+                        k.split("/")[1]: f"{metrics[k]:.3g}"
+                        for k in ("train/return", "eval/cost")
+                        if k in metrics
+                    }
+                )
+                if self._stop or self.iteration % t.checkpoint_interval == 0:
+                    self._checkpoint()
+                if self._stop or self.frames >= t.total_frames:
+                    break
+        bar.close()
+        self.collector.shutdown()
+        self._checkpoint()
+        report = self._final_report()
+        self.logger.close()
+        return report
+
+    def _train_metrics(self, batch: TensorDictBase) -> dict[str, float]:
+        nxt = batch.get("next")
+        done = nxt.get(K.DONE).squeeze(-1)
+        out = {"train/reward": nxt.get(K.REWARD).mean().item(), "train/episodes": float(done.sum())}
+        if done.any():
+            ret = nxt.get(EPISODE_REWARD)[done].mean().item()
+            out["train/return"] = ret
+            if ("state", "aoi") in nxt.keys(True):
+                out["train/cost"] = -ret
+        if ("state", "aoi") in nxt.keys(True):
+            mask = nxt.get(K.SENSOR_MASK).float()
+            out["env/avg_aoi"] = ((nxt.get(K.AOI) * mask).sum() / mask.sum()).item()
+            out["env/avg_energy"] = nxt.get(K.INFO_ENERGY).mean().item()
+            out["env/restoring_frac"] = nxt.get(K.INFO_RESTORING).float().mean().item()
+        return out
+
+    def _evaluate(self, prefix: str) -> dict[str, float]:
+        self.eval_env.set_seed(self.cfg.seed + 1)  # the same evaluation episodes every time
+        stats = self._evaluation_stats()
+        return {f"{prefix}{name}": s["mean"] for name, s in stats.items()}
+
+    def _evaluation_stats(self) -> dict[str, dict[str, float]]:
+        return evaluate_policy(self.eval_env, self.agent.policy, self.cfg.trainer.eval_episodes,
+                               self.eval_env.max_episode_steps, deterministic=True)  # fmt: skip
+
+    def _final_report(self) -> dict[str, Any]:
+        self.eval_env.set_seed(self.cfg.seed + 1)
+        stats = self._evaluation_stats()
+        env_cfg = getattr(self.eval_env, "config", None)
+        env = env_cfg.to_dict() if env_cfg is not None else self._plain_config()["env"]
+        report = evaluation_report(self.name, self.cfg.trainer.eval_episodes, stats, env)
+        report.update({"checkpoint": str(self.ckpt_path), "frames": self.frames})
+        (self.run_dir / "eval.json").write_text(json.dumps(report, indent=2))
+        return report
+
+    def _checkpoint(self) -> None:
+        payload = {
+            "iteration": self.iteration, "frames": self.frames, "run_id": self.run_id,
+            "name": self.name,
+            "agent": self.agent.checkpoint_state(), "rng": rng_state(),
+            "config": self._plain_config(),
+        }  # fmt: skip
+        if isinstance(self.env, UAVDataCollectionEnv):
+            payload["env_rng"] = self.env.get_rng_state()
+        save_checkpoint(self.ckpt_path, payload)
+
+    @contextmanager
+    def _stop_signals(self):
+        """SIGINT/SIGTERM finish the current iteration, checkpoint and stop; a second one exits."""
+
+        def handler(signum, frame):
+            if self._stop:
+                raise KeyboardInterrupt
+            self._stop = True
+
+        previous = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+        try:
+            yield
+        finally:
+            for s, h in previous.items():
+                signal.signal(s, h)

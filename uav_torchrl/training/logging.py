@@ -1,0 +1,114 @@
+"""Metric logging: ``metrics.csv`` in the run dir (always) plus one dashboard backend.
+
+Metric names are stable across agents (``train/``, ``loss/``, ``eval/``, ``time/``) and are
+logged against collected frames. ``logger=wandb`` runs wandb offline with every file under the
+run dir; ``logger=csv`` uses TorchRL's CSVLogger; ``logger=none`` keeps only ``metrics.csv``.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+from pathlib import Path
+from typing import Any
+
+from torchrl.record.loggers import CSVLogger, Logger, WandbLogger
+
+BACKENDS = ("wandb", "csv", "none")
+
+
+def make_backend(
+    backend: str,
+    run_dir: Path,
+    exp_name: str,
+    config: dict[str, Any],
+    project: str = "uav_torchrl",
+    mode: str = "offline",
+    run_id: str | None = None,
+    group: str | None = None,
+) -> Logger | None:
+    """The dashboard logger of ``logger.backend``.
+
+    Args:
+        backend: ``wandb``, ``csv`` or ``none``.
+        run_dir: the run's output folder; wandb's files, cache and config stay below it.
+        exp_name: the run's name on the dashboard.
+        config: the resolved run config, recorded by wandb.
+        project, group: wandb project and group.
+        mode: wandb mode, ``offline`` (default: no account or network needed) or ``online``.
+        run_id: wandb run id, kept in checkpoints so a resumed run continues the same run.
+    """
+    if backend not in BACKENDS:
+        raise ValueError(f"logger.backend={backend!r} is not one of {list(BACKENDS)}")
+    if backend == "none":
+        return None
+    if backend == "csv":
+        return CSVLogger(exp_name=exp_name, log_dir=str(run_dir / "csv"))
+    if mode not in ("offline", "online"):
+        raise ValueError(f"logger.mode={mode!r} is not one of ['offline', 'online']")
+    wandb_dir = run_dir / "wandb"
+    dirs = (("WANDB_DIR", ""), ("WANDB_CACHE_DIR", "cache"), ("WANDB_CONFIG_DIR", "config"),
+            ("WANDB_DATA_DIR", "data"), ("WANDB_ARTIFACT_DIR", "artifacts"))  # fmt: skip
+    for var, sub in dirs:
+        path = wandb_dir / sub
+        path.mkdir(parents=True, exist_ok=True)
+        os.environ[var] = str(path)
+    os.environ["WANDB_SILENT"] = "true"
+    return WandbLogger(exp_name=exp_name, offline=mode == "offline", save_dir=str(wandb_dir),
+                       project=project, id=run_id, group=group, config=config,
+                       log_env_packages=False)  # fmt: skip
+
+
+class MetricsLogger:
+    """Writes every logged row to ``<run_dir>/metrics.csv`` (``frames``, ``iteration`` and each
+    metric) and forwards the scalars to the backend, against frames.
+
+    Args:
+        run_dir: output folder.
+        backend: a TorchRL logger or None.
+        rows: rows already logged by an earlier part of this run (when resuming).
+    """
+
+    def __init__(self, run_dir: Path, backend: Logger | None, rows: list[dict] | None = None):
+        self.path = run_dir / "metrics.csv"
+        self.backend = backend
+        self.rows: list[dict[str, Any]] = list(rows or [])
+
+    def log(self, frames: int, iteration: int, metrics: dict[str, float]) -> None:
+        row = {"frames": frames, "iteration": iteration, **metrics}
+        self.rows.append(row)
+        self._write()
+        if self.backend is not None:
+            for name, value in metrics.items():
+                self.backend.log_scalar(name, float(value), step=frames)
+
+    def _write(self) -> None:
+        columns: dict[str, None] = {}
+        for row in self.rows:
+            columns.update(dict.fromkeys(row))
+        tmp = self.path.with_suffix(".csv.tmp")
+        with tmp.open("w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=list(columns))
+            writer.writeheader()
+            writer.writerows(self.rows)
+        os.replace(tmp, self.path)
+
+    def close(self) -> None:
+        experiment = getattr(self.backend, "experiment", None)
+        if isinstance(self.backend, WandbLogger) and experiment is not None:
+            experiment.finish()
+
+
+def read_rows(path: Path, up_to_iteration: int) -> list[dict[str, Any]]:
+    """The rows of an existing ``metrics.csv`` up to ``up_to_iteration`` (numbers as floats,
+    ``frames`` and ``iteration`` as ints, empty cells dropped)."""
+    if not path.exists():
+        return []
+    with path.open(newline="") as f:
+        rows = []
+        for raw in csv.DictReader(f):
+            row: dict[str, Any] = {k: float(v) for k, v in raw.items() if v != ""}
+            row["frames"], row["iteration"] = int(row["frames"]), int(row["iteration"])
+            if row["iteration"] <= up_to_iteration:
+                rows.append(row)
+    return rows
