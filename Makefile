@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: install test test-slow lint format bench train evaluate clean
+.PHONY: install test test-slow lint format bench train baselines clean
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -30,7 +30,10 @@ format: install
 bench: install  ## env throughput vs a single-env numpy loop; updates docs/benchmarks.md
 	$(PY) -m uav_torchrl.bench env --write docs/benchmarks.md
 
-train: install  ## the main job: heuristic baselines on the default task (CADRL training lands next)
+train: install  ## the main job: CADRL on the default task, evaluated beside the AoI heuristic and random
+	$(PY) -m uav_torchrl.train
+
+baselines: install  ## evaluate the heuristic policies on the default task
 	$(PY) -m uav_torchrl.evaluate --multirun policy=greedy,random,idle
 
 clean:

@@ -1,11 +1,13 @@
 """Train an agent: ``python -m uav_torchrl.train [agent=cadrl] [trainer=smoke] [env=gym ...]``.
 
-The run dir gets ``.hydra/``, ``metrics.csv``, ``checkpoints/last.pt`` and ``eval.json``;
+The run dir gets ``.hydra/``, ``metrics.csv``, ``checkpoints/last.pt``, ``eval.json`` and, on
+the UAV task, ``baselines.json`` (the AoI heuristic and random on the same evaluation episodes);
 ``resume=RUN_DIR`` continues an interrupted run.
 """
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import hydra
@@ -28,10 +30,13 @@ def main(cfg: DictConfig) -> None:
     rows = {name: report["metrics"]}
     env = experiment.eval_env
     if cfg.compare_baselines and hasattr(env, "tasks"):
+        baselines = {}
         for label, make in (("greedy", greedy_policy), ("random", random_policy)):
-            env.set_seed(cfg.seed + 1)
-            rows[label] = evaluate_policy(env, make(env), cfg.trainer.eval_episodes,
-                                          env.max_episode_steps)  # fmt: skip
+            env.set_seed(cfg.seed + 1)  # the evaluation episodes the agent was scored on
+            baselines[label] = evaluate_policy(env, make(env), cfg.trainer.eval_episodes,
+                                               env.max_episode_steps)  # fmt: skip
+        (experiment.run_dir / "baselines.json").write_text(json.dumps(baselines, indent=2))
+        rows.update(baselines)
     print(format_table(rows))
     print(f"run dir: {experiment.run_dir}")
 

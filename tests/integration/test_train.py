@@ -150,3 +150,16 @@ def test_evaluate_cli_runs_a_checkpoint_on_its_env(tmp_path):
     report = evaluate(cfg, "greedy", tmp_path, ["env.sample_rate=0.3"])
     assert report["policy"] == "cadrl" and report["episodes"] == 3
     assert report["env"]["n_sensors"] == 5 and report["env"]["sample_rate"] == 0.3
+
+
+def test_learning_curve_plot_of_a_run(tmp_path):
+    from uav_torchrl.plots import main as plots
+
+    run(tmp_path).run()
+    (tmp_path / "run" / "baselines.json").write_text(
+        json.dumps({"greedy": {"cost": {"mean": 1000.0, "std": 1.0, "n": 4}}})
+    )
+    out = tmp_path / "curve.png"
+    plots(["learning-curve", str(tmp_path / "run"), "--out", str(out),
+           "--baseline", f"other={tmp_path / 'run' / 'eval.json'}"])  # fmt: skip
+    assert out.read_bytes()[:4] == b"\x89PNG"

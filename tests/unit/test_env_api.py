@@ -151,3 +151,13 @@ def test_actions_of_other_dtypes_and_shapes_are_accepted():
     nxt = env.step(td)["next"]
     assert nxt[K.POSITION].dtype == torch.float32 and nxt[K.SPEED].eq(10.0).all()
     assert env.full_observation_spec.is_in(nxt.select(*env.full_observation_spec.keys(True, True)))
+
+
+def test_rollout_with_a_differentiable_policy_outside_no_grad():
+    from uav_torchrl.modules import make_actor
+
+    env = make_env(2, n_sensors=3)
+    actor = make_actor(env.full_action_spec_unbatched, env.config.observation_dim,
+                       trunk_cells=(16,))  # fmt: skip
+    td = env.rollout(5, actor)
+    assert td["next", K.POSITION].requires_grad is False and td.batch_size == (2, 5)

@@ -164,13 +164,17 @@ def test_full_step_lies_on_the_trust_region_boundary():
     assert report["kl"].item() <= 1e-4
 
 
+@pytest.mark.parametrize("fisher_fraction", [1.0, 0.3])
 @pytest.mark.parametrize("kl_constraint", ["joint", "per_head"])
 @pytest.mark.parametrize("discrete_head", ["factorized", "joint"])
-def test_update_improves_the_surrogate_within_the_trust_region(discrete_head, kl_constraint):
+def test_update_improves_the_surrogate_within_the_trust_region(
+    discrete_head, kl_constraint, fisher_fraction
+):
     actor = tiny_actor(discrete_head)
     td = batch(actor)
     old_actor = copy.deepcopy(actor)
-    report = trpo(actor, max_kl=0.01, kl_constraint=kl_constraint).update_actor(td)
+    loss = trpo(actor, max_kl=0.01, kl_constraint=kl_constraint, fisher_fraction=fisher_fraction)
+    report = loss.update_actor(td)
     assert report["accepted"].item() == 1
     assert report["surrogate_after"] > report["surrogate_before"]
     with torch.no_grad():  # recomputed independently of the loss
@@ -262,3 +266,15 @@ def test_loss_on_a_rollout_with_gae_and_a_critic_loop():
     assert loss.critic_loss(flat).item() < first
     report = loss.update_actor(td)
     assert all(v.isfinite() for v in report.values())
+
+
+def test_fisher_fraction_is_validated():
+    import pytest as _pytest
+    from torchrl.data import Categorical
+
+    from uav_torchrl.modules import make_actor, make_critic
+    from uav_torchrl.objectives import TRPOLoss
+
+    actor = make_actor(Categorical(3), 4, trunk_cells=(8,), mask_key=None)
+    with _pytest.raises(ValueError, match=r"fisher_fraction=0.0 out of range"):
+        TRPOLoss(actor, make_critic(4, cells=(8,)), fisher_fraction=0.0)

@@ -39,8 +39,8 @@ class TRPOUpdate:
     Args:
         actor, critic: the agent's modules.
         gamma, lmbda: GAE discount and lambda.
-        max_kl, damping, cg_iters, backtrack_iters, backtrack_coeff, kl_constraint: TRPO options
-            (see :class:`~uav_torchrl.objectives.TRPOLoss`).
+        max_kl, damping, cg_iters, backtrack_iters, backtrack_coeff, kl_constraint,
+            fisher_fraction: TRPO options (see :class:`~uav_torchrl.objectives.TRPOLoss`).
         critic_lr, critic_epochs, minibatch_size: the critic's regression.
         normalize_advantage: standardise advantages over the batch before the actor step.
     """
@@ -48,13 +48,14 @@ class TRPOUpdate:
     def __init__(
         self, actor: nn.Module, critic: nn.Module, *, gamma: float = 0.99, lmbda: float = 0.95,
         max_kl: float = 0.01, damping: float = 0.1, cg_iters: int = 10, backtrack_iters: int = 10,
-        backtrack_coeff: float = 0.8, kl_constraint: str = "joint", critic_lr: float = 1e-3,
+        backtrack_coeff: float = 0.8, kl_constraint: str = "joint", fisher_fraction: float = 1.0,
+        critic_lr: float = 1e-3,
         critic_epochs: int = 5, minibatch_size: int = 64, normalize_advantage: bool = True,
     ) -> None:  # fmt: skip
         self.loss = TRPOLoss(
             actor, critic, max_kl=max_kl, damping=damping, cg_iters=cg_iters,
             backtrack_iters=backtrack_iters, backtrack_coeff=backtrack_coeff,
-            kl_constraint=kl_constraint,
+            kl_constraint=kl_constraint, fisher_fraction=fisher_fraction,
         )  # fmt: skip
         self.loss.make_value_estimator(ValueEstimators.GAE, gamma=gamma, lmbda=lmbda)
         self.critic = critic
@@ -75,6 +76,7 @@ class TRPOUpdate:
         return metrics
 
     def _fit_critic(self, flat: TensorDictBase) -> dict[str, float]:
+        flat = flat.select("observation", "value_target")  # minibatches index only these
         losses = []
         for _ in range(self.critic_epochs):
             for idx in _minibatches(flat.numel(), self.minibatch_size, flat.device):

@@ -246,7 +246,7 @@ class UAVDataCollectionEnv(EnvBase):
         cfg, c, s = self.config, self._c, self._state
         if s is None:
             raise RuntimeError("UAVDataCollectionEnv.step called before reset()")
-        move = tensordict.get(K.MOVE).to(torch.float32)  # no-op for the spec's dtypes
+        move = tensordict.get(K.MOVE).detach().to(torch.float32)  # no gradient through the env
         schedule = tensordict.get(K.SCHEDULE).reshape(self.num_envs, 1).long()
         offload = tensordict.get(K.OFFLOAD).reshape(self.num_envs, 1).long()
         self._check_discrete(schedule, offload)

@@ -49,6 +49,7 @@ from uav_torchrl.modules.networks import (
     PolicyNetwork,
     ProductMask,
     ScaleType,
+    TensorModule,
 )
 
 ContinuousType = Literal["tanh_normal", "normal"]
@@ -248,7 +249,7 @@ class _Plan:
 
     def _mask(self, name: str, sizes: Sequence[int], index: int) -> None:
         module = ProductMask(sizes, index)
-        self.masks.append(TensorDictModule(module, [self.mask_key], [("params", name, "mask")]))
+        self.masks.append(TensorModule(module, [self.mask_key], [("params", name, "mask")]))
 
     def distribution_kwargs(self) -> dict:
         kwargs = {"distribution_map": self.distribution_map, "name_map": self.name_map}
@@ -356,7 +357,7 @@ def make_actor(
         init_scale=init_scale,
     )  # fmt: skip
     params = TensorDictSequential(
-        TensorDictModule(net, in_keys=["observation"], out_keys=net.out_keys()), *plan.masks
+        TensorModule(net, in_keys=["observation"], out_keys=net.out_keys()), *plan.masks
     )
     kwargs = {
         "in_keys": ["params"],

@@ -7,7 +7,11 @@ from collections.abc import Sequence
 import torch
 from torchrl.modules import ValueOperator
 
-from uav_torchrl.modules.networks import make_mlp
+from uav_torchrl.modules.networks import DirectWrite, make_mlp
+
+
+class ValueNetwork(DirectWrite, ValueOperator):
+    """``ValueOperator`` with :class:`~uav_torchrl.modules.networks.DirectWrite`."""
 
 
 def make_critic(
@@ -20,4 +24,4 @@ def make_critic(
     """``V(s)``: reads ``"observation"`` ``[*B, observation_dim]``, writes ``"state_value"``
     ``[*B, 1]``."""
     net = make_mlp(observation_dim, cells, out_features=1, activation=activation, device=device)
-    return ValueOperator(net, in_keys=["observation"], out_keys=["state_value"])
+    return ValueNetwork(net, in_keys=["observation"], out_keys=["state_value"])

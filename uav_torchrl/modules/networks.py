@@ -14,6 +14,7 @@ from typing import Literal
 
 import torch
 from tensordict import NestedKey
+from tensordict.nn import TensorDictModule
 from torch import Tensor, nn
 from torch.nn import functional as F
 from torchrl.modules import MLP
@@ -79,6 +80,31 @@ class CategoricalHead:
 
 
 Head = ContinuousHead | CategoricalHead
+
+
+class DirectWrite:
+    """Mixin for ``TensorDictModule`` subclasses: tensor outputs are written as they are.
+
+    tensordict 0.14.3 passes every output through ``TensorDict.from_any``, which looks up the
+    optional ``pandas`` package with ``importlib`` on each call (about 0.2 ms per output tensor,
+    more than the network itself at collection batch sizes); a module returning tensors needs no
+    conversion. Anything else takes the base class's path.
+    """
+
+    def _write_to_tensordict(self, tensordict, tensors, tensordict_out=None, out_keys=None):
+        if tensordict_out is not None or self.inplace is not True:
+            return super()._write_to_tensordict(tensordict, tensors, tensordict_out, out_keys)
+        keys = self.out_keys_source if out_keys is None else out_keys
+        if len(keys) != len(tensors) or not all(isinstance(t, Tensor) for t in tensors):
+            return super()._write_to_tensordict(tensordict, tensors, tensordict_out, out_keys)
+        for key, tensor in zip(keys, tensors, strict=True):
+            if key != "_":
+                tensordict.set(key, tensor)
+        return tensordict
+
+
+class TensorModule(DirectWrite, TensorDictModule):
+    """``TensorDictModule`` with :class:`DirectWrite`."""
 
 
 class GaussianParams(nn.Module):

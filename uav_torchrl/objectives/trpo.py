@@ -80,6 +80,9 @@ class TRPOLoss(LossModule):
         cg_iters: conjugate-gradient iterations.
         backtrack_iters, backtrack_coeff: line-search tries and shrink factor.
         accept_ratio: minimum actual / expected improvement for a step to be accepted.
+        fisher_fraction: share of the batch (a random subset) on which the Fisher-vector
+            products are computed; 1 is the whole batch. The products dominate the update's
+            cost, and a subsampled Fisher is the usual remedy (rllab's ``subsample_factor``).
         kl_constraint: ``"joint"``, the mean KL of the whole policy ``<= max_kl``; or
             ``"per_head"``, the paper's constraint on each head: every head's KL ``<= max_kl`` in
             the line search, the step scaled so that the largest per-head quadratic KL is
@@ -138,6 +141,7 @@ class TRPOLoss(LossModule):
         backtrack_iters: int = 10,
         backtrack_coeff: float = 0.8,
         accept_ratio: float = 0.1,
+        fisher_fraction: float = 1.0,
         kl_constraint: KLConstraint = "joint",
         critic_coef: float = 1.0,
         entropy_coef: float = 0.0,
@@ -155,6 +159,9 @@ class TRPOLoss(LossModule):
         self.max_kl, self.damping, self.cg_iters = max_kl, damping, cg_iters
         self.backtrack_iters, self.backtrack_coeff = backtrack_iters, backtrack_coeff
         self.accept_ratio, self.kl_constraint = accept_ratio, kl_constraint
+        if not 0.0 < fisher_fraction <= 1.0:
+            raise ValueError(f"fisher_fraction={fisher_fraction} out of range: allowed (0, 1]")
+        self.fisher_fraction = fisher_fraction
         self.critic_coef, self.entropy_coef = critic_coef, entropy_coef
         log_prob_keys, action_keys = actor_network.log_prob_keys, actor_network.dist_sample_keys
         single = len(log_prob_keys) == 1
@@ -343,6 +350,12 @@ class TRPOLoss(LossModule):
         KL ``1/2 beta^2 s^T (F + damping I) s`` is ``max_kl``; with ``per_head``, the largest of
         the heads' quadratic KLs (each ``F_h + damping I``, ``F = sum_h F_h``) is ``max_kl``.
         None when the curvature is not positive and finite."""
+        if self.fisher_fraction < 1.0:
+            n = td.numel()
+            subset = torch.randperm(n, device=td.device)[: max(1, round(n * self.fisher_fraction))]
+            td = td.reshape(-1)[subset]
+            with torch.no_grad():
+                old = self._dist(td)
         kls = {k: v.mean() for k, v in head_kls(old, self._dist(td)).items()}
         fvp = fisher_vector_product(lambda: sum(kls.values()), params, self.damping)
         s = conjugate_gradient(fvp, g, self.cg_iters)

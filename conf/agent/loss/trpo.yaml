@@ -8,6 +8,7 @@ backtrack_iters: 10          # line-search steps
 backtrack_coeff: 0.8         # step shrink per line-search step
 kl_constraint: per_head      # per_head (paper: each head within max_kl) | joint (sum of heads)
 critic_lr: 1.0e-3            # Adam learning rate of the critic
-critic_epochs: 5             # passes over the batch per iteration
+critic_epochs: 3             # passes over the batch per iteration
 minibatch_size: 64           # J, critic minibatch
 normalize_advantage: true    # standardise GAE advantages over the batch
+fisher_fraction: 0.2         # share of the batch for Fisher-vector products (rllab's subsample_factor)
