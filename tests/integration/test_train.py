@@ -32,6 +32,7 @@ def composed(*overrides):
     [
         ["agent/loss=trpo"], ["agent/loss=ppo"], ["agent.actor.discrete_head=joint"],
         ["agent.actor.continuous=normal"], ["agent.loss.kl_constraint=joint"],
+        ["agent.loss.kl_constraint=per_head"],
         ["env=gym"], ["env=gym", "env.id=Pendulum-v1"], ["trainer=paper"], ["trainer=default"],
         ["logger=csv"], ["logger=wandb"],
     ],

@@ -63,30 +63,13 @@ def test_success_probability_limits():
     assert PHY.success_probability(d, 0.0, 1.0).eq(1).all()
 
 
-def test_propulsion_closed_form_with_acceleration():
-    """eq:Energy_Consumption and eq:Thrust_rotor written out directly, at a few (v, a)."""
-    c = CFG
-    for v, a in [(0.0, 4.0), (7.0, -3.0), (15.0, 10.0)]:
-        thrust = (
-            math.sqrt(
-                (c.mass * a + 0.5 * c.air_density * v**2 * c.fuselage_area) ** 2
-                + (c.mass * c.gravity) ** 2
-            )
-            / c.rotors
-        )
-        rho, area = c.air_density, c.disc_area
-        profile = (
-            c.blade_drag
-            / 8
-            * (thrust / (c.thrust_coef * rho * area) + 3 * v**2)
-            * math.sqrt(thrust * rho * c.solidity**2 * area / c.thrust_coef)
-        )
-        parasite = 0.5 * c.fuselage_drag_ratio * rho * c.solidity * area * v**3
-        induced = (
-            (1 + c.induced_power_factor)
-            * thrust
-            * math.sqrt(math.sqrt(thrust**2 / (4 * rho**2 * area**2) + v**4 / 4) - v**2 / 2)
-        )
-        expected = c.rotors * (profile + parasite + induced)
+def test_propulsion_matches_the_independent_numpy_formula_with_acceleration():
+    """eq:Energy_Consumption and eq:Thrust_rotor as written out in the benchmark's numpy env."""
+    import numpy as np
+
+    from uav_torchrl.bench.numpy_env import NumpyUAVEnv
+
+    reference = NumpyUAVEnv(CFG, np.zeros((1, 2)))
+    for v, a in [(0.0, 4.0), (7.0, -3.0), (15.0, 10.0), (20.0, -40.0)]:
         got = PHY.propulsion_power(torch.tensor(v), torch.tensor(a)).item()
-        assert got == pytest.approx(expected, rel=1e-5)
+        assert got == pytest.approx(reference.power(v, a), rel=1e-5)

@@ -278,3 +278,21 @@ def test_fisher_fraction_is_validated():
     actor = make_actor(Categorical(3), 4, trunk_cells=(8,), mask_key=None)
     with _pytest.raises(ValueError, match=r"fisher_fraction=0.0 out of range"):
         TRPOLoss(actor, make_critic(4, cells=(8,)), fisher_fraction=0.0)
+
+
+@pytest.mark.parametrize("discrete_head", ["factorized", "joint"])
+def test_separate_heads_each_take_their_own_trust_region_step(discrete_head):
+    actor = tiny_actor(discrete_head)
+    td = batch(actor)
+    reports = {}
+    for mode in ("per_head", "separate"):
+        candidate = copy.deepcopy(actor)
+        loss = trpo(candidate, max_kl=1e-3, kl_constraint=mode, accept_ratio=0.0)
+        reports[mode] = loss.update_actor(td)
+    sep, shared = reports["separate"], reports["per_head"]
+    heads = [k.removeprefix("kl_") for k in list(sep.keys()) if k.startswith("kl_")]
+    assert sep["accepted"].item() == 1
+    assert sep["surrogate_after"] > sep["surrogate_before"]
+    # every head moves up to its own budget (the trunk is shared, so allow the others' share)
+    assert all(sep[f"kl_{h}"].item() <= len(heads) * 1e-3 for h in heads)
+    assert min(sep[f"kl_{h}"].item() for h in heads) > min(shared[f"kl_{h}"].item() for h in heads)

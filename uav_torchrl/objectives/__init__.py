@@ -10,12 +10,8 @@ from uav_torchrl.objectives.functional import (
     get_flat_params,
     set_flat_params,
 )
-from uav_torchrl.objectives.trpo import (
-    TRPOLoss,
-    head_entropies,
-    head_kls,
-    policy_heads,
-)
+from uav_torchrl.objectives.heads import head_entropies, head_kls, head_log_probs, policy_heads
+from uav_torchrl.objectives.trpo import TRPOLoss
 
 __all__ = [
     "LineSearchResult",
@@ -28,6 +24,7 @@ __all__ = [
     "get_flat_params",
     "head_entropies",
     "head_kls",
+    "head_log_probs",
     "policy_heads",
     "set_flat_params",
 ]

@@ -32,6 +32,7 @@ from torchrl.objectives import LossModule
 from torchrl.objectives.utils import ValueEstimators, dispatch_value_estimator
 
 from uav_torchrl.objectives.functional import (
+    LineSearchResult,
     backtracking_line_search,
     conjugate_gradient,
     explained_variance,
@@ -40,33 +41,9 @@ from uav_torchrl.objectives.functional import (
     get_flat_params,
     set_flat_params,
 )
+from uav_torchrl.objectives.heads import head_entropies, head_kls, head_log_probs
 
-KLConstraint = Literal["joint", "per_head"]
-
-
-def policy_heads(dist: D.Distribution) -> dict[str, D.Distribution]:
-    """The heads of a policy by name: the components of a ``CompositeDistribution`` named by the
-    last element of their key (``("action", "move") -> "move"``), or ``{"action": dist}``."""
-    if not isinstance(dist, CompositeDistribution):
-        return {"action": dist}
-    return {(k if isinstance(k, str) else k[-1]): d for k, d in dist.dists.items()}
-
-
-def head_kls(old: D.Distribution, new: D.Distribution) -> dict[str, Tensor]:
-    """Per-head analytic ``KL(old || new)`` ``[*B]``; their sum is the KL of the whole policy
-    (the heads are independent given the state). No KL is registered for the composite."""
-    new_heads = policy_heads(new)
-    return {name: D.kl_divergence(d, new_heads[name]) for name, d in policy_heads(old).items()}
-
-
-def head_entropies(dist: D.Distribution) -> dict[str, Tensor]:
-    """Per-head entropy ``[*B]``. A ``TanhNormal`` has no closed form: it gets the entropy of its
-    pre-squash Gaussian, deterministic and differentiable (the true one adds the expected
-    log-Jacobian of the squashing)."""
-    return {
-        name: d.base_dist.entropy() if isinstance(d, D.TransformedDistribution) else d.entropy()
-        for name, d in policy_heads(dist).items()
-    }
+KLConstraint = Literal["joint", "per_head", "separate"]
 
 
 class TRPOLoss(LossModule):
@@ -86,7 +63,10 @@ class TRPOLoss(LossModule):
         kl_constraint: ``"joint"``, the mean KL of the whole policy ``<= max_kl``; or
             ``"per_head"``, the paper's constraint on each head: every head's KL ``<= max_kl`` in
             the line search, the step scaled so that the largest per-head quadratic KL is
-            ``max_kl``.
+            ``max_kl``; or ``"separate"``, the paper's Algorithm 1: one TRPO problem per head,
+            solved in turn, each with the ratio of its own head, its own Fisher and its own
+            ``KL <= max_kl`` against the policy before the update (the shared trunk moves with
+            every head, so no head waits for the slowest-moving one's budget).
         critic_coef: weight of ``loss_critic``.
         entropy_coef: weight of an entropy bonus in the surrogate (0: none).
 
@@ -146,8 +126,10 @@ class TRPOLoss(LossModule):
         critic_coef: float = 1.0,
         entropy_coef: float = 0.0,
     ) -> None:
-        if kl_constraint not in ("joint", "per_head"):
-            raise ValueError(f"kl_constraint={kl_constraint!r} must be 'joint' or 'per_head'")
+        if kl_constraint not in ("joint", "per_head", "separate"):
+            raise ValueError(
+                f"kl_constraint={kl_constraint!r} must be 'joint', 'per_head' or 'separate'"
+            )
         if max_kl <= 0 or damping < 0 or cg_iters < 1 or backtrack_iters < 1:
             raise ValueError("need max_kl > 0, damping >= 0, cg_iters >= 1, backtrack_iters >= 1")
         if not 0 < backtrack_coeff < 1:
@@ -305,6 +287,8 @@ class TRPOLoss(LossModule):
         td = tensordict.select(*self.in_keys, self.tensor_keys.advantage, strict=False)
         advantage = self._advantage(tensordict).detach()
         params = self._actor_params()
+        if self.kl_constraint == "separate":
+            return self._update_heads_separately(td, advantage, params)
         with torch.no_grad():
             old = self._dist(td)
             old_log_prob = self._log_prob(old, td)
@@ -343,6 +327,87 @@ class TRPOLoss(LossModule):
             result.accepted,
         )  # fmt: skip
 
+    def _update_heads_separately(
+        self, td: TensorDictBase, advantage: Tensor, params: list[Tensor]
+    ) -> TensorDictBase:
+        """The paper's Algorithm 1: a TRPO step per head, in turn (see ``kl_constraint``)."""
+        with torch.no_grad():
+            old = self._dist(td)
+            old_lp = head_log_probs(old, td, self.tensor_keys.action)
+        x_start = get_flat_params(params)
+
+        def joint_surrogate() -> float:
+            with torch.no_grad():
+                new_lp = head_log_probs(self._dist(td), td, self.tensor_keys.action)
+                ratio = sum(new_lp[h] - old_lp[h] for h in old_lp).exp()
+                return (ratio * advantage.reshape(ratio.shape)).mean().item()
+
+        f_start, expected, backtracks, accepted = joint_surrogate(), 0.0, 0, []
+        for head in old_lp:
+            step = self._head_step(td, old, old_lp, advantage, params, head)
+            if step is not None:
+                result, head_expected = step
+                expected += head_expected
+                backtracks += result.backtracks
+                accepted.append(result.accepted)
+        return self._report(td, old, x_start, get_flat_params(params), f_start,
+                            joint_surrogate(), expected, backtracks, any(accepted))  # fmt: skip
+
+    def _head_step(
+        self, td: TensorDictBase, old: D.Distribution, old_lp: dict[str, Tensor],
+        advantage: Tensor, params: list[Tensor], head: str,
+    ) -> tuple[LineSearchResult, float] | None:  # fmt: skip
+        """One head's TRPO problem: maximise ``mean(pi_h / pi_h,old A)`` s.t. ``KL_h <= max_kl``.
+        Keeps the step only when the line search accepts it; returns the search's result and the
+        expected improvement of the full step, None when there is no gradient."""
+
+        def surrogate() -> tuple[Tensor, D.Distribution]:
+            new = self._dist(td)
+            ratio = (head_log_probs(new, td, self.tensor_keys.action)[head] - old_lp[head]).exp()
+            return (ratio * advantage.reshape(ratio.shape)).mean(), new
+
+        value, _ = surrogate()
+        f0, g = value.item(), flat_grad(value, params)
+        if not (g.any() and g.isfinite().all()):
+            return None
+        ftd, fold = self._fisher_batch(td, old)
+        fvp = fisher_vector_product(
+            lambda: head_kls(fold, self._dist(ftd))[head].mean(), params, self.damping
+        )
+        s = conjugate_gradient(fvp, g, self.cg_iters)
+        quadratic = 0.5 * s @ fvp(s)
+        if not (quadratic > 0 and quadratic.isfinite()):
+            return None
+        step = torch.sqrt(self.max_kl / quadratic) * s
+        x0 = get_flat_params(params)
+
+        def evaluate(x: Tensor) -> tuple[float, bool]:
+            set_flat_params(params, x)
+            with torch.no_grad():
+                value, new = surrogate()
+                return value.item(), bool(head_kls(old, new)[head].mean() <= self.max_kl)
+
+        expected = (g @ step).item()
+        result = backtracking_line_search(
+            evaluate, x0, step, expected, f0=f0, max_backtracks=self.backtrack_iters,
+            coeff=self.backtrack_coeff, accept_ratio=self.accept_ratio,
+        )  # fmt: skip
+        set_flat_params(params, result.params)
+        return result, expected
+
+    def _fisher_batch(
+        self, td: TensorDictBase, old: D.Distribution
+    ) -> tuple[TensorDictBase, D.Distribution]:
+        """The batch (and the old policy on it) the Fisher is estimated on: a random
+        ``fisher_fraction`` of ``td``, at the current parameters."""
+        if self.fisher_fraction >= 1.0:
+            return td, old
+        n = td.numel()
+        subset = torch.randperm(n, device=td.device)[: max(1, round(n * self.fisher_fraction))]
+        sub = td.reshape(-1)[subset]
+        with torch.no_grad():
+            return sub, self._dist(sub)
+
     def _full_step(
         self, td: TensorDictBase, old: D.Distribution, params: list[Tensor], g: Tensor
     ) -> Tensor | None:
@@ -350,12 +415,7 @@ class TRPOLoss(LossModule):
         KL ``1/2 beta^2 s^T (F + damping I) s`` is ``max_kl``; with ``per_head``, the largest of
         the heads' quadratic KLs (each ``F_h + damping I``, ``F = sum_h F_h``) is ``max_kl``.
         None when the curvature is not positive and finite."""
-        if self.fisher_fraction < 1.0:
-            n = td.numel()
-            subset = torch.randperm(n, device=td.device)[: max(1, round(n * self.fisher_fraction))]
-            td = td.reshape(-1)[subset]
-            with torch.no_grad():
-                old = self._dist(td)
+        td, old = self._fisher_batch(td, old)
         kls = {k: v.mean() for k, v in head_kls(old, self._dist(td)).items()}
         fvp = fisher_vector_product(lambda: sum(kls.values()), params, self.damping)
         s = conjugate_gradient(fvp, g, self.cg_iters)

@@ -6,7 +6,7 @@ damping: 0.1                 # Fisher damping in conjugate gradient
 cg_iters: 10                 # conjugate-gradient iterations
 backtrack_iters: 10          # line-search steps
 backtrack_coeff: 0.8         # step shrink per line-search step
-kl_constraint: per_head      # per_head (paper: each head within max_kl) | joint (sum of heads)
+kl_constraint: separate     # separate (paper Alg. 1: one TRPO step per head) | per_head (one step, each head within max_kl) | joint
 critic_lr: 1.0e-3            # Adam learning rate of the critic
 critic_epochs: 3             # passes over the batch per iteration
 minibatch_size: 64           # J, critic minibatch
