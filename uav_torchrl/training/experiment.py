@@ -39,6 +39,7 @@ from uav_torchrl.training.logging import MetricsLogger, make_backend, read_rows
 RESUMABLE = (
     "resume",
     "device",
+    "compare_baselines",
     "logger",
     "trainer.total_frames",
     "trainer.progress",
