@@ -370,7 +370,9 @@ class TRPOLoss(LossModule):
         f0, g = value.item(), flat_grad(value, params)
         if not (g.any() and g.isfinite().all()):
             return None
-        ftd, fold = self._fisher_batch(td, old)
+        # The earlier heads' steps moved the shared trunk: the Fisher is taken at the current
+        # parameters, while the line search bounds the KL from the policy before the update.
+        ftd, fold = self._fisher_batch(td, None)
         fvp = fisher_vector_product(
             lambda: head_kls(fold, self._dist(ftd))[head].mean(), params, self.damping
         )
@@ -396,17 +398,19 @@ class TRPOLoss(LossModule):
         return result, expected
 
     def _fisher_batch(
-        self, td: TensorDictBase, old: D.Distribution
+        self, td: TensorDictBase, current: D.Distribution | None
     ) -> tuple[TensorDictBase, D.Distribution]:
-        """The batch (and the old policy on it) the Fisher is estimated on: a random
-        ``fisher_fraction`` of ``td``, at the current parameters."""
-        if self.fisher_fraction >= 1.0:
-            return td, old
-        n = td.numel()
-        subset = torch.randperm(n, device=td.device)[: max(1, round(n * self.fisher_fraction))]
-        sub = td.reshape(-1)[subset]
-        with torch.no_grad():
-            return sub, self._dist(sub)
+        """The batch the Fisher is estimated on (a random ``fisher_fraction`` of ``td``) and the
+        policy at the current parameters on it, the reference of the KL whose Hessian is the
+        Fisher. ``current`` is that policy on ``td`` when the caller has it."""
+        if self.fisher_fraction < 1.0:
+            n = td.numel()
+            keep = max(1, round(n * self.fisher_fraction))
+            td, current = td.reshape(-1)[torch.randperm(n, device=td.device)[:keep]], None
+        if current is None:
+            with torch.no_grad():
+                current = self._dist(td)
+        return td, current
 
     def _full_step(
         self, td: TensorDictBase, old: D.Distribution, params: list[Tensor], g: Tensor
