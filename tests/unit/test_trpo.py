@@ -296,3 +296,16 @@ def test_separate_heads_each_take_their_own_trust_region_step(discrete_head):
     # every head moves up to its own budget (the trunk is shared, so allow the others' share)
     assert all(sep[f"kl_{h}"].item() <= len(heads) * 1e-3 for h in heads)
     assert min(sep[f"kl_{h}"].item() for h in heads) > min(shared[f"kl_{h}"].item() for h in heads)
+
+
+@pytest.mark.parametrize("discrete_head", ["factorized", "joint"])
+def test_separate_problems_keep_the_whole_policy_in_its_region(discrete_head):
+    # each actor's problem bounds the KL of every head (the trunk is shared), so a later problem
+    # cannot move an earlier actor's head far outside its region
+    actor = tiny_actor(discrete_head)
+    loss = trpo(actor, max_kl=1e-3, kl_constraint="separate", accept_ratio=0.0)
+    report = loss.update_actor(batch(actor))
+    assert report["accepted"].item() == 1
+    # two problems of at most max_kl each; with only each group's own KL bounded, this batch's
+    # update reached 2.1e-3 (factorized) and 2.6e-3 (joint)
+    assert report["kl"].item() <= 2 * 1e-3

@@ -18,6 +18,15 @@ def policy_heads(dist: D.Distribution) -> dict[str, D.Distribution]:
     return {(k if isinstance(k, str) else k[-1]): d for k, d in dist.dists.items()}
 
 
+def head_groups(dist: D.Distribution) -> list[list[str]]:
+    """The heads split into the paper's two actors: the continuous heads (reparameterisable,
+    e.g. ``TanhNormal``), then the discrete ones (categoricals); an empty group is left out."""
+    heads = policy_heads(dist)
+    continuous = [name for name, d in heads.items() if d.has_rsample]
+    discrete = [name for name in heads if name not in continuous]
+    return [group for group in (continuous, discrete) if group]
+
+
 def head_kls(old: D.Distribution, new: D.Distribution) -> dict[str, Tensor]:
     """Per-head analytic ``KL(old || new)`` ``[*B]``; their sum is the KL of the whole policy
     (the heads are independent given the state). No KL is registered for the composite."""

@@ -41,7 +41,7 @@ from uav_torchrl.objectives.functional import (
     get_flat_params,
     set_flat_params,
 )
-from uav_torchrl.objectives.heads import head_entropies, head_kls, head_log_probs
+from uav_torchrl.objectives.heads import head_entropies, head_groups, head_kls, head_log_probs
 
 KLConstraint = Literal["joint", "per_head", "separate"]
 
@@ -63,10 +63,11 @@ class TRPOLoss(LossModule):
         kl_constraint: ``"joint"``, the mean KL of the whole policy ``<= max_kl``; or
             ``"per_head"``, the paper's constraint on each head: every head's KL ``<= max_kl`` in
             the line search, the step scaled so that the largest per-head quadratic KL is
-            ``max_kl``; or ``"separate"``, the paper's Algorithm 1: one TRPO problem per head,
-            solved in turn, each with the ratio of its own head, its own Fisher and its own
-            ``KL <= max_kl`` against the policy before the update (the shared trunk moves with
-            every head, so no head waits for the slowest-moving one's budget).
+            ``max_kl``; or ``"separate"``, the paper's Algorithm 1: one TRPO problem per actor
+            (the continuous heads, then the discrete heads, see :func:`head_groups`), solved in
+            turn, each maximising its own heads' ratio within a whole-policy ``KL <= max_kl``
+            of where it starts, so the discrete actor does not wait on the continuous one's
+            budget and, after both, each head's KL is at most about ``2 max_kl``.
         critic_coef: weight of ``loss_critic``.
         entropy_coef: weight of an entropy bonus in the surrogate (0: none).
 
@@ -330,7 +331,8 @@ class TRPOLoss(LossModule):
     def _update_heads_separately(
         self, td: TensorDictBase, advantage: Tensor, params: list[Tensor]
     ) -> TensorDictBase:
-        """The paper's Algorithm 1: a TRPO step per head, in turn (see ``kl_constraint``)."""
+        """The paper's Algorithm 1: one TRPO problem per actor (the continuous heads, then the
+        discrete heads), solved in turn (see ``kl_constraint``)."""
         with torch.no_grad():
             old = self._dist(td)
             old_lp = head_log_probs(old, td, self.tensor_keys.action)
@@ -343,39 +345,45 @@ class TRPOLoss(LossModule):
                 return (ratio * advantage.reshape(ratio.shape)).mean().item()
 
         f_start, expected, backtracks, accepted = joint_surrogate(), 0.0, 0, []
-        for head in old_lp:
-            step = self._head_step(td, old, old_lp, advantage, params, head)
+        for group in head_groups(old):
+            step = self._group_step(td, old_lp, advantage, params, group)
             if step is not None:
-                result, head_expected = step
-                expected += head_expected
+                result, group_expected = step
+                expected += group_expected
                 backtracks += result.backtracks
                 accepted.append(result.accepted)
         return self._report(td, old, x_start, get_flat_params(params), f_start,
                             joint_surrogate(), expected, backtracks, any(accepted))  # fmt: skip
 
-    def _head_step(
-        self, td: TensorDictBase, old: D.Distribution, old_lp: dict[str, Tensor],
-        advantage: Tensor, params: list[Tensor], head: str,
+    def _group_step(
+        self, td: TensorDictBase, old_lp: dict[str, Tensor], advantage: Tensor,
+        params: list[Tensor], group: list[str],
     ) -> tuple[LineSearchResult, float] | None:  # fmt: skip
-        """One head's TRPO problem: maximise ``mean(pi_h / pi_h,old A)`` s.t. ``KL_h <= max_kl``.
-        Keeps the step only when the line search accepts it; returns the search's result and the
-        expected improvement of the full step, None when there is no gradient."""
+        """One actor's TRPO problem: maximise ``mean(pi_g / pi_g,old A)`` over every parameter
+        (``pi_g`` the product of the group's heads), subject to the whole policy's KL from where
+        this problem starts ``<= max_kl``. The whole policy's Fisher keeps the shared trunk from
+        moving the other actor's heads (with only the group's own KL, a later problem's trunk
+        step moved the continuous head far outside its region). Keeps the step only when the line
+        search accepts it; returns the search's result and the expected improvement of the full
+        step, None when there is no gradient."""
 
         def surrogate() -> tuple[Tensor, D.Distribution]:
             new = self._dist(td)
-            ratio = (head_log_probs(new, td, self.tensor_keys.action)[head] - old_lp[head]).exp()
+            new_lp = head_log_probs(new, td, self.tensor_keys.action)
+            ratio = sum(new_lp[h] - old_lp[h] for h in group).exp()
             return (ratio * advantage.reshape(ratio.shape)).mean(), new
 
         value, _ = surrogate()
         f0, g = value.item(), flat_grad(value, params)
         if not (g.any() and g.isfinite().all()):
             return None
-        # The earlier heads' steps moved the shared trunk: the Fisher is taken at the current
-        # parameters, while the line search bounds the KL from the policy before the update.
-        ftd, fold = self._fisher_batch(td, None)
+        with torch.no_grad():
+            start = self._dist(td)  # the policy this problem starts from
+        ftd, fstart = self._fisher_batch(td, start)
         fvp = fisher_vector_product(
-            lambda: head_kls(fold, self._dist(ftd))[head].mean(), params, self.damping
-        )
+            lambda: sum(kl.mean() for kl in head_kls(fstart, self._dist(ftd)).values()),
+            params, self.damping,
+        )  # fmt: skip
         s = conjugate_gradient(fvp, g, self.cg_iters)
         quadratic = 0.5 * s @ fvp(s)
         if not (quadratic > 0 and quadratic.isfinite()):
@@ -387,7 +395,8 @@ class TRPOLoss(LossModule):
             set_flat_params(params, x)
             with torch.no_grad():
                 value, new = surrogate()
-                return value.item(), bool(head_kls(old, new)[head].mean() <= self.max_kl)
+                kl = sum(kl.mean() for kl in head_kls(start, new).values())
+                return value.item(), bool(kl <= self.max_kl)
 
         expected = (g @ step).item()
         result = backtracking_line_search(
