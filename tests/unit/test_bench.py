@@ -51,7 +51,8 @@ def test_bench_cli_updates_only_its_section(tmp_path, capsys):
     main(["env", "--batch-sizes", "1", "4", "--seconds", "0.01", "--write", str(doc)])
     text = doc.read_text()
     assert "old" not in text and "intro" in text and "## TRPO\nkept" in text
-    assert "| 4 |" in text and "numpy single env" in text and "Target at B" not in text
+    assert "| 4 |" in text and "`kernel=cpp`" in text and "`kernel=torch`" in text
+    assert "Numpy single env" in text and "Target at B" not in text
     assert "env-steps/s" in capsys.readouterr().out
     write_section(tmp_path / "new.md", f"{START}\nx\n{END}")
     assert "## Env throughput" in (tmp_path / "new.md").read_text()

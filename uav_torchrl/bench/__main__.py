@@ -1,4 +1,5 @@
-"""``python -m uav_torchrl.bench env [--batch-sizes ...] [--seconds S] [--write FILE]``.
+"""``python -m uav_torchrl.bench env [--batch-sizes ...] [--kernels ...] [--seconds S]
+[--write FILE]``.
 
 Prints a markdown table of env-steps/s and, with ``--write``, replaces the section between
 ``<!-- bench:env:start -->`` and ``<!-- bench:env:end -->`` of FILE with it.
@@ -41,7 +42,9 @@ def machine() -> str:
 
 def markdown(results: dict, command: str, tuned: bool, target_batch: int = 4096) -> str:
     """The results as the benchmarks.md section."""
-    base = results["numpy"]
+    base, rates = results["numpy"], results["rates"]
+    kernels = list(rates)
+    header = " | ".join(f"`kernel={k}` (vs numpy)" for k in kernels)
     lines = [
         START,
         f"Measured {date.today().isoformat()} on {machine()}, device `{results['device']}`; "
@@ -49,19 +52,22 @@ def markdown(results: dict, command: str, tuned: bool, target_batch: int = 4096)
         "",
         f"Command: `{command}`",
         "",
-        "| batch B | env-steps/s through `env.step` | vs numpy single env |",
-        "|---:|---:|---:|",
+        f"| batch B | {header} |",
+        "|---:|" + "---:|" * len(kernels),
     ]
-    for b, rate in results["torch"].items():
-        lines.append(f"| {b} | {rate:,.0f} | {rate / base:,.1f}x |")
-    lines += [f"| numpy single env | {base:,.0f} | 1.0x |", ""]
-    if target_batch in results["torch"]:
-        rate = results["torch"][target_batch]
-        verdict = "met" if rate >= 2e6 and rate >= 100 * base else "NOT met"
-        lines.append(
-            f"Target at B = {target_batch} (>= 2,000,000 env-steps/s and >= 100x the "
-            f"numpy loop): **{verdict}** ({rate:,.0f}/s, {rate / base:,.0f}x)."
-        )
+    for b in rates[kernels[0]]:
+        cells = " | ".join(f"{rates[k][b]:,.0f} ({rates[k][b] / base:,.1f}x)" for k in kernels)
+        lines.append(f"| {b} | {cells} |")
+    lines += ["", f"Numpy single env (the baseline): {base:,.0f} env-steps/s.", ""]
+    for k in kernels:
+        if target_batch in rates[k]:
+            rate = rates[k][target_batch]
+            verdict = "met" if rate >= 2e6 and rate >= 100 * base else "NOT met"
+            lines.append(
+                f"- Target at B = {target_batch} with `kernel={k}` (>= 2,000,000 env-steps/s "
+                f"through `env.step` and >= 100x the numpy loop): **{verdict}** "
+                f"({rate:,.0f}/s, {rate / base:,.0f}x)."
+            )
     lines.append(END)
     return "\n".join(lines)
 
@@ -82,10 +88,12 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--batch-sizes", type=int, nargs="+", default=[1, 64, 1024, 4096, 16384])
     parser.add_argument("--seconds", type=float, default=3.0, help="time per measurement")
     parser.add_argument("--device", default="cpu")
+    parser.add_argument("--kernels", nargs="+", default=["torch", "cpp"],
+                        choices=["torch", "cpp"], help="env kernels to measure")  # fmt: skip
     parser.add_argument("--write", type=Path, help="markdown file whose bench section to update")
     args = parser.parse_args(argv)
     tuned = tune_allocator()
-    results = run(args.batch_sizes, args.seconds, args.device)
+    results = run(args.batch_sizes, args.seconds, args.device, tuple(args.kernels))
     command = "python -m uav_torchrl.bench " + shlex.join(sys.argv[1:] if argv is None else argv)
     section = markdown(results, command, tuned)
     print(section)

@@ -6,18 +6,18 @@ import time
 
 import numpy as np
 import torch
-from tensordict import TensorDict
 
 from uav_torchrl.bench.numpy_env import NumpyUAVEnv
 from uav_torchrl.envs import UAVDataCollectionEnv, UAVEnvConfig, default_task
 
 
 def torch_steps_per_second(
-    batch: int, seconds: float, cfg: UAVEnvConfig, device: str = "cpu", seed: int = 0
-) -> float:
+    batch: int, seconds: float, cfg: UAVEnvConfig, device: str = "cpu", seed: int = 0,
+    kernel: str = "torch",
+) -> float:  # fmt: skip
     """Env-steps per second (``batch`` envs each step) through ``env.step``, with a reset every
     ``T`` slots; the actions are 8 pre-drawn random batches used in turn."""
-    env = UAVDataCollectionEnv(cfg, batch_size=[batch], seed=seed, device=device)
+    env = UAVDataCollectionEnv(cfg, batch_size=[batch], seed=seed, device=device, kernel=kernel)
     torch.manual_seed(seed)
     actions = [env.full_action_spec.rand() for _ in range(8)]
 
@@ -60,10 +60,18 @@ def _rate(episode, seconds: float, steps_per_episode: int, device: str) -> float
             return done / elapsed
 
 
-def run(batch_sizes: list[int], seconds: float, device: str = "cpu") -> TensorDict | dict:
-    """Measures every batch size and the numpy baseline; returns a plain dict of results."""
+def run(
+    batch_sizes: list[int], seconds: float, device: str = "cpu",
+    kernels: tuple[str, ...] = ("torch", "cpp"),
+) -> dict:  # fmt: skip
+    """Measures every kernel at every batch size and the numpy baseline; returns
+    ``{"rates": {kernel: {B: steps/s}}, "numpy": steps/s, "device", "threads"}``."""
     cfg = UAVEnvConfig()
-    rates = {b: torch_steps_per_second(b, seconds, cfg, device) for b in batch_sizes}
+    rates = {
+        kernel: {b: torch_steps_per_second(b, seconds, cfg, device, kernel=kernel)
+                 for b in batch_sizes}
+        for kernel in kernels
+    }  # fmt: skip
     baseline = numpy_steps_per_second(seconds, cfg)
-    return {"torch": rates, "numpy": baseline, "device": device,
+    return {"rates": rates, "numpy": baseline, "device": device,
             "threads": torch.get_num_threads()}  # fmt: skip
