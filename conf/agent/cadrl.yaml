@@ -8,6 +8,8 @@ actor:
   activation: relu
   continuous: tanh_normal      # tanh_normal (within the bounds) | normal (the env clips)
   discrete_head: factorized    # factorized (one softmax per leaf) | joint (paper: one softmax over 2(N+1))
+  schedule_head: linear        # linear (paper) | per_sensor (one MLP shared by the sensors adds a score each)
+  scorer_cells: [64, 64]       # hidden widths of the per_sensor scorer
 critic:
   cells: [256, 256]            # paper: 2 x 256
 gamma: 0.99                    # discount

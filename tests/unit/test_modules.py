@@ -1,5 +1,6 @@
 """Actor and critic: spec-driven heads, masking, log-probs, deterministic mode, the joint head."""
 
+import functools
 import math
 
 import pytest
@@ -11,8 +12,18 @@ from torchrl.envs import GymEnv
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from tests.conftest import make_env
+from uav_torchrl.agents.cadrl import CADRL, TRPOUpdate
+from uav_torchrl.agents.heuristics import random_policy
+from uav_torchrl.envs import UAVDataCollectionEnv, UAVEnvConfig
 from uav_torchrl.envs import keys as K
-from uav_torchrl.modules import JointCategorical, PolicyNetwork, make_actor, make_critic
+from uav_torchrl.envs.dynamics import observation_layout
+from uav_torchrl.modules import (
+    JointCategorical,
+    PolicyNetwork,
+    SensorScorer,
+    make_actor,
+    make_critic,
+)
 
 HEADS = ["factorized", "joint"]
 N_REAL = 3  # n_sensors; max_sensors = 5 pads two
@@ -190,3 +201,41 @@ def test_paper_architecture_by_default():
     assert widths == [256, 256, 256]
     assert isinstance(net.trunk[1], torch.nn.ReLU)
     assert math.isclose(net.outputs["move"].log_scale.exp().mean().item(), 1.0)
+
+
+def test_sensor_scorer_is_shared_by_the_sensors():
+    # permuting the sensors in the observation permutes their scores: one rule for all sensors
+    n = 6
+    env = UAVDataCollectionEnv(UAVEnvConfig(n_sensors=n, sample_rate=0.5), batch_size=[8], seed=0)
+    obs = env.rollout(10, random_policy(env))["next", "observation"].reshape(-1, 7 * n + 8)
+    perm = torch.tensor([3, 0, 5, 1, 4, 2])
+    permuted = obs.clone()
+    for s in observation_layout(n).values():
+        if s.stop - s.start == n:
+            permuted[:, s] = obs[:, s][:, perm]
+        elif s.stop - s.start == n + 1:  # DC first, then the sensors
+            permuted[:, s.start + 1 : s.stop] = obs[:, s.start + 1 : s.stop][:, perm]
+    torch.manual_seed(0)
+    scorer = SensorScorer(n, cells=(16,))
+    with torch.no_grad():
+        scorer.score.weight.normal_()
+        torch.testing.assert_close(scorer(permuted), scorer(obs)[:, perm])
+        assert scorer(obs).std() > 0
+
+
+def test_per_sensor_schedule_head_adds_the_scores_to_the_linear_logits():
+    env = UAVDataCollectionEnv(UAVEnvConfig(n_sensors=4), batch_size=[3], seed=0)
+    agent = CADRL(env, functools.partial(TRPOUpdate), actor={"schedule_head": "per_sensor"})
+    td = env.reset()
+    net = agent.actor.module[0].module[0].module  # PolicyNetwork
+    features = net.trunk(td["observation"])
+    linear = net.outputs["schedule"](features)
+    scores = net.scorers["schedule"](td["observation"])
+    out = agent.actor(td)
+    expected = torch.cat([linear[:, :1], linear[:, 1:] + scores], -1)
+    torch.testing.assert_close(out["params", "schedule", "logits"], expected)
+    with pytest.raises(ValueError, match="schedule_head='mlp' must be 'linear' or 'per_sensor'"):
+        CADRL(env, functools.partial(TRPOUpdate), actor={"schedule_head": "mlp"})
+    with pytest.raises(ValueError, match="discrete_head='factorized'"):
+        CADRL(env, functools.partial(TRPOUpdate),
+              actor={"schedule_head": "per_sensor", "discrete_head": "joint"})  # fmt: skip

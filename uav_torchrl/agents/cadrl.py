@@ -17,7 +17,7 @@ from torchrl.envs import EnvBase
 from torchrl.objectives import ClipPPOLoss, ValueEstimators
 
 from uav_torchrl.envs import keys as K
-from uav_torchrl.modules import make_actor, make_critic
+from uav_torchrl.modules import SensorScorer, make_actor, make_critic
 from uav_torchrl.objectives import TRPOLoss
 from uav_torchrl.objectives.functional import explained_variance
 
@@ -59,7 +59,7 @@ class TRPOUpdate:
         )  # fmt: skip
         self.loss.make_value_estimator(ValueEstimators.GAE, gamma=gamma, lmbda=lmbda)
         self.critic = critic
-        self.optimizer = torch.optim.Adam(critic.parameters(), lr=critic_lr)
+        self.optimizer = torch.optim.Adam(critic.parameters(), lr=critic_lr, fused=True)
         self.critic_epochs, self.minibatch_size = critic_epochs, minibatch_size
         self.normalize_advantage = normalize_advantage
 
@@ -76,18 +76,22 @@ class TRPOUpdate:
         return metrics
 
     def _fit_critic(self, flat: TensorDictBase) -> dict[str, float]:
-        flat = flat.select("observation", "value_target")  # minibatches index only these
+        # The minibatch steps index plain tensors and call the critic's network directly: the
+        # tensordict round trip cost as much as the step's arithmetic at 64 rows.
+        (key,) = self.critic.in_keys
+        net, coef = self.critic.module, self.loss.critic_coef
+        inputs, target = flat.get(key), flat.get("value_target").reshape(-1, 1)
         losses = []
         for _ in range(self.critic_epochs):
             for idx in _minibatches(flat.numel(), self.minibatch_size, flat.device):
-                loss = self.loss.critic_loss(flat[idx])
+                loss = coef * (net(inputs[idx]) - target[idx]).pow(2).mean()
                 self.optimizer.zero_grad(set_to_none=True)
                 loss.backward()
                 self.optimizer.step()
                 losses.append(loss.detach())
         with torch.no_grad():
-            values = self.critic(flat.select("observation").clone()).get("state_value")
-        ev = explained_variance(values, flat.get("value_target"))
+            values = net(inputs)
+        ev = explained_variance(values, target)
         return {
             "loss/critic": torch.stack(losses).mean().item(),
             "loss/explained_variance": float(ev),
@@ -161,7 +165,10 @@ class CADRL(nn.Module):
     Args:
         env: the training env (its action and observation specs shape the networks).
         loss: builds the update rule from ``actor=`` and ``critic=`` (plus ``gamma``, ``lmbda``).
-        actor: keyword options of :func:`~uav_torchrl.modules.make_actor`.
+        actor: keyword options of :func:`~uav_torchrl.modules.make_actor`, plus
+            ``schedule_head``: ``"linear"`` (the paper's: a linear layer on the trunk) or
+            ``"per_sensor"`` (adds a :class:`~uav_torchrl.modules.SensorScorer`, one MLP of
+            ``scorer_cells`` shared by the sensors; UAV env only).
         critic: keyword options of :func:`~uav_torchrl.modules.make_critic`.
         gamma, lmbda: GAE parameters (paper Table II: 0.99 and 0.95).
         device: where the networks live.
@@ -175,8 +182,17 @@ class CADRL(nn.Module):
         super().__init__()
         obs_dim = env.observation_spec[K.OBSERVATION].shape[-1]
         mask_key = K.SCHEDULE_MASK if K.SCHEDULE_MASK in env.observation_spec else None
+        actor = dict(actor or {})
+        head, cells = actor.pop("schedule_head", "linear"), actor.pop("scorer_cells", (64, 64))
+        if head not in ("linear", "per_sensor"):
+            raise ValueError(f"actor.schedule_head={head!r} must be 'linear' or 'per_sensor'")
+        if head == "per_sensor":
+            if mask_key is None:
+                raise ValueError("actor.schedule_head=per_sensor needs the UAV env (env=uav)")
+            n_max = env.observation_spec[K.SCHEDULE_MASK].shape[-1] - 1
+            actor["schedule_scorer"] = SensorScorer(n_max, cells).to(device)
         self.actor = make_actor(env.full_action_spec_unbatched, obs_dim, mask_key=mask_key,
-                                device=device, **(actor or {}))  # fmt: skip
+                                device=device, **actor)  # fmt: skip
         self.critic = make_critic(obs_dim, device=device, **(critic or {}))
         self.rule = loss(actor=self.actor, critic=self.critic, gamma=gamma, lmbda=lmbda)
 

@@ -181,3 +181,20 @@ def step(
     """:func:`advance` then :func:`observe`: the next state, the reward and the observation."""
     state, reward = advance(c, phy, task, s, move, schedule, offload, arrivals, uniforms)
     return state, reward, observe(c, task, state)
+
+
+def observation_layout(n: int) -> dict[str, slice]:
+    """Where each feature of :func:`observe`'s vector lies, for ``N_max = n``: ``"dx"`` and
+    ``"dy"`` (``n + 1`` each, the DC first), ``"speed"``, ``"cos"``, ``"sin"``, the per-sensor
+    ``"sn_age"``, ``"sn_has"``, ``"uav_age"``, ``"uav_has"``, ``"aoi"`` (``n`` each),
+    ``"energy"``, ``"mode"``, ``"t"``."""
+    sizes = (
+        ("dx", n + 1), ("dy", n + 1), ("speed", 1), ("cos", 1), ("sin", 1), ("sn_age", n),
+        ("sn_has", n), ("uav_age", n), ("uav_has", n), ("aoi", n), ("energy", 1), ("mode", 1),
+        ("t", 1),
+    )  # fmt: skip
+    layout, start = {}, 0
+    for name, size in sizes:
+        layout[name] = slice(start, start + size)
+        start += size
+    return layout

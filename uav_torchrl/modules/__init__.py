@@ -9,11 +9,13 @@ from uav_torchrl.modules.actor import (
 )
 from uav_torchrl.modules.critic import make_critic
 from uav_torchrl.modules.networks import PolicyNetwork, make_mlp
+from uav_torchrl.modules.sensors import SensorScorer
 
 __all__ = [
     "JointCategorical",
     "JointCompositeDistribution",
     "PolicyNetwork",
+    "SensorScorer",
     "action_leaves",
     "log_prob_key",
     "make_actor",

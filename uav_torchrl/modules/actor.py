@@ -31,7 +31,7 @@ from tensordict.nn import (
     TensorDictSequential,
     composite_lp_aggregate,
 )
-from torch import Tensor
+from torch import Tensor, nn
 from torchrl.data import Bounded, Categorical, Composite, OneHot, TensorSpec
 from torchrl.modules import ProbabilisticActor
 from torchrl.modules.distributions import (
@@ -306,6 +306,7 @@ def make_actor(
     mask_key: NestedKey | None = "schedule_mask",
     scale: ScaleType = "param",
     init_scale: float = 1.0,
+    schedule_scorer: nn.Module | None = None,
     device: torch.device | str | None = None,
 ) -> ProbabilisticTensorDictSequential:
     """The CADRL actor: a shared trunk (paper: 3 x 256 ReLU) and one head per action leaf.
@@ -324,6 +325,9 @@ def make_actor(
             actor; ``None`` for no mask.
         scale: ``"param"`` (state-independent log-std, TRPO's choice) or ``"state"``.
         init_scale: initial std (pre-tanh for ``tanh_normal``, half-widths for ``normal``).
+        schedule_scorer: optional ``observation [*B, obs_dim] -> [*B, n - 1]`` added to the
+            ``"schedule"`` head's logits of the values ``1..n-1`` (e.g.
+            :class:`~uav_torchrl.modules.SensorScorer`); factorized discrete heads only.
         device: where parameters and the bounds live (the bounds are distribution arguments,
             not buffers: build the actor on its device rather than moving it).
 
@@ -347,6 +351,9 @@ def make_actor(
             discrete.append((key, spec))
         else:
             raise TypeError(f"{key}: unsupported action spec {type(spec).__name__}{spec.shape}")
+    scorers = {} if schedule_scorer is None else {"schedule": schedule_scorer}
+    if scorers and (discrete_head == "joint" or "schedule" not in map(_leaf_name, dict(discrete))):
+        raise ValueError("schedule_scorer needs a 'schedule' leaf and discrete_head='factorized'")
     if discrete_head == "joint" and len(discrete) > 1:
         plan.joint(discrete)
     else:
@@ -354,7 +361,7 @@ def make_actor(
             plan.categorical(key, spec)
     net = PolicyNetwork(
         observation_dim, plan.heads, trunk_cells=trunk_cells, activation=activation, scale=scale,
-        init_scale=init_scale,
+        init_scale=init_scale, scorers=scorers,
     )  # fmt: skip
     params = TensorDictSequential(
         TensorModule(net, in_keys=["observation"], out_keys=net.out_keys()), *plan.masks

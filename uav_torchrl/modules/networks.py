@@ -121,12 +121,12 @@ class GaussianParams(nn.Module):
             raise ValueError(f"scale={scale!r} must be 'param' or 'state'")
         if init_scale <= 0:
             raise ValueError(f"init_scale={init_scale} must be > 0")
-        self.loc = _small_linear(in_features, head.size)
+        self.loc = small_linear(in_features, head.size)
         self.log_scale = self.scale = None
         if scale == "param":
             self.log_scale = nn.Parameter(torch.full((head.size,), math.log(init_scale)))
         else:
-            self.scale = _small_linear(in_features, head.size)
+            self.scale = small_linear(in_features, head.size)
             self.scale_bias = math.log(math.expm1(init_scale))  # softplus(bias) = init_scale
         offset = torch.zeros(head.size) if head.low is None else (head.high + head.low) / 2
         gain = torch.ones(head.size) if head.low is None else (head.high - head.low) / 2
@@ -159,16 +159,22 @@ class PolicyNetwork(nn.Module):
         activation: str = "relu",
         scale: ScaleType = "param",
         init_scale: float = 1.0,
+        scorers: dict[str, nn.Module] | None = None,
     ) -> None:
         super().__init__()
         self.heads = list(heads)
+        names = {h.name for h in self.heads if not isinstance(h, ContinuousHead)}
+        if not set(scorers or {}) <= names:
+            raise ValueError(f"scorers {sorted(scorers)} must name categorical heads of {names}")
+        # observation -> [*B, size - 1] scores added to a categorical head's logits 1..size-1
+        self.scorers = nn.ModuleDict(scorers or {})
         self.trunk = make_mlp(observation_dim, trunk_cells, activation=activation)
         width = list(trunk_cells)[-1]
         self.outputs = nn.ModuleDict(
             {
                 h.name: GaussianParams(width, h, scale, init_scale)
                 if isinstance(h, ContinuousHead)
-                else _small_linear(width, h.size)
+                else small_linear(width, h.size)
                 for h in self.heads
             }
         )
@@ -186,6 +192,9 @@ class PolicyNetwork(nn.Module):
         out: list[Tensor] = []
         for h in self.heads:
             value = self.outputs[h.name](features)
+            if h.name in self.scorers:
+                scores = self.scorers[h.name](observation)
+                value = value + torch.cat([torch.zeros_like(scores[..., :1]), scores], -1)
             out.extend(value if isinstance(value, tuple) else (value,))
         return tuple(out)
 
@@ -206,7 +215,8 @@ class ProductMask(nn.Module):
         return mask.reshape(*batch, *shape).expand(*batch, *self.sizes).flatten(-len(self.sizes))
 
 
-def _small_linear(in_features: int, out_features: int) -> nn.Linear:
+def small_linear(in_features: int, out_features: int) -> nn.Linear:
+    """A linear output layer with small weights and zero bias (a near-uniform initial policy)."""
     layer = nn.Linear(in_features, out_features)
     with torch.no_grad():
         layer.weight.mul_(_HEAD_GAIN)
