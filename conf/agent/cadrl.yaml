@@ -8,7 +8,7 @@ actor:
   activation: relu
   continuous: tanh_normal      # tanh_normal (within the bounds) | normal (the env clips)
   discrete_head: factorized    # factorized (one softmax per leaf) | joint (paper: one softmax over 2(N+1))
-  schedule_head: linear        # linear (paper) | per_sensor (one MLP shared by the sensors adds a score each)
+  schedule_head: auto          # auto (per_sensor on the UAV env with factorized heads, else linear) | per_sensor (one MLP shared by the SNs adds a score each) | linear (the paper's actor)
   scorer_cells: [64, 64]       # hidden widths of the per_sensor scorer
 critic:
   cells: [256, 256]            # paper: 2 x 256

@@ -1,7 +1,8 @@
 # Trainer keys are the same for every agent.
 total_frames: 300000         # env steps to collect (3000 UAV episodes)
-frames_per_batch: 2000       # one on-policy batch (paper D = 2048; 2000 = 20 episodes of 100 slots)
-num_envs: 100                # envs collecting in parallel: a batch is 20 slots of 100 episodes
+frames_per_batch: 2000       # one on-policy batch (paper D = 2048; 2000 = 20 whole episodes)
+num_envs: 20                 # envs collecting in parallel: a batch is 20 whole episodes
+stagger: false               # true spreads episodes over the horizon when a batch holds part of each
 eval_interval: 10            # iterations between deterministic evaluations
 eval_episodes: 20            # episodes per evaluation (run in parallel)
 checkpoint_interval: 10      # iterations between checkpoints (also on SIGINT/SIGTERM and at the end)

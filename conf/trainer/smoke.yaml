@@ -2,6 +2,7 @@
 total_frames: 4000
 frames_per_batch: 1000
 num_envs: 10
+stagger: false
 eval_interval: 2
 eval_episodes: 4
 checkpoint_interval: 1

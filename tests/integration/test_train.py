@@ -32,6 +32,7 @@ def composed(*overrides):
     [
         ["agent/loss=trpo"], ["agent/loss=ppo"], ["agent.actor.discrete_head=joint"],
         ["agent.actor.continuous=normal"], ["agent.loss.kl_constraint=joint"],
+        ["agent.actor.schedule_head=linear"], ["agent.actor.schedule_head=per_sensor"],
         ["agent.loss.kl_constraint=per_head"],
         ["env=gym"], ["env=gym", "env.id=Pendulum-v1"], ["trainer=paper"], ["trainer=default"],
         ["logger=csv"], ["logger=wandb"],
@@ -164,3 +165,20 @@ def test_learning_curve_plot_of_a_run(tmp_path):
     plots(["learning-curve", str(tmp_path / "run"), "--out", str(out),
            "--baseline", f"other={tmp_path / 'run' / 'eval.json'}"])  # fmt: skip
     assert out.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_stagger_spreads_the_episodes_over_the_horizon(tmp_path):
+    # 4 envs, episodes of 10 slots, batches of 5 slots: without staggering every episode ends in
+    # the same batch; with it, the two halves of the envs end theirs in alternate batches
+    base = [*SMALL, "env.horizon=10", "trainer.num_envs=4", "trainer.frames_per_batch=20",
+            "trainer.total_frames=120", "trainer.eval_interval=100"]  # fmt: skip
+    done = {}
+    for stagger in (False, True):
+        run(tmp_path, f"trainer.stagger={stagger}", name=str(stagger), base=base).run()
+        rows = read_rows(tmp_path / str(stagger) / "metrics.csv", 10**9)
+        done[stagger] = [r["train/episodes"] for r in rows]
+    assert done[False] == [0, 4, 0, 4, 0, 4]
+    assert done[True] == [0, 2, 2, 2, 2, 2]
+    with pytest.raises(ValueError, match=r"trainer.stagger=true needs .* num_envs=3, T=10"):
+        run(tmp_path, "trainer.stagger=true", "trainer.num_envs=3", "trainer.frames_per_batch=15",
+            name="bad", base=base)._stagger_groups()  # fmt: skip

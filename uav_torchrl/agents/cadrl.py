@@ -166,9 +166,10 @@ class CADRL(nn.Module):
         env: the training env (its action and observation specs shape the networks).
         loss: builds the update rule from ``actor=`` and ``critic=`` (plus ``gamma``, ``lmbda``).
         actor: keyword options of :func:`~uav_torchrl.modules.make_actor`, plus
-            ``schedule_head``: ``"linear"`` (the paper's: a linear layer on the trunk) or
+            ``schedule_head``: ``"linear"`` (the paper's: a linear layer on the trunk),
             ``"per_sensor"`` (adds a :class:`~uav_torchrl.modules.SensorScorer`, one MLP of
-            ``scorer_cells`` shared by the sensors; UAV env only).
+            ``scorer_cells`` shared by the sensors; UAV env, factorized discrete heads) or
+            ``"auto"`` (``per_sensor`` where it applies, else ``linear``).
         critic: keyword options of :func:`~uav_torchrl.modules.make_critic`.
         gamma, lmbda: GAE parameters (paper Table II: 0.99 and 0.95).
         device: where the networks live.
@@ -183,9 +184,14 @@ class CADRL(nn.Module):
         obs_dim = env.observation_spec[K.OBSERVATION].shape[-1]
         mask_key = K.SCHEDULE_MASK if K.SCHEDULE_MASK in env.observation_spec else None
         actor = dict(actor or {})
-        head, cells = actor.pop("schedule_head", "linear"), actor.pop("scorer_cells", (64, 64))
-        if head not in ("linear", "per_sensor"):
-            raise ValueError(f"actor.schedule_head={head!r} must be 'linear' or 'per_sensor'")
+        head, cells = actor.pop("schedule_head", "auto"), actor.pop("scorer_cells", (64, 64))
+        if head not in ("auto", "linear", "per_sensor"):
+            raise ValueError(
+                f"actor.schedule_head={head!r} must be 'auto', 'linear' or 'per_sensor'"
+            )
+        if head == "auto":
+            factorized = actor.get("discrete_head", "factorized") == "factorized"
+            head = "per_sensor" if mask_key is not None and factorized else "linear"
         if head == "per_sensor":
             if mask_key is None:
                 raise ValueError("actor.schedule_head=per_sensor needs the UAV env (env=uav)")

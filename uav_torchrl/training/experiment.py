@@ -18,6 +18,7 @@ import torch
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 from tensordict import TensorDictBase
+from torch import Tensor
 from torchrl.collectors import Collector
 from torchrl.envs import RewardSum, TransformedEnv
 from tqdm import tqdm
@@ -95,6 +96,8 @@ class Experiment:
                 f"trainer.frames_per_batch={t.frames_per_batch} must be a multiple of "
                 f"trainer.num_envs={t.num_envs}"
             )
+        if t.get("stagger", False) not in (True, False):
+            raise ValueError(f"trainer.stagger={t.stagger!r} must be true or false")
         if not self.cfg.get("resume"):
             return None
         checkpoint = load_checkpoint(self.ckpt_path)
@@ -109,6 +112,31 @@ class Experiment:
         self.eval_env = instantiate(
             cfg.env, batch_size=[t.eval_episodes], seed=cfg.seed + 1, device=cfg.device
         )
+
+    def _stagger_groups(self) -> list[Tensor]:
+        """The env ids to reset after each of the first iterations so that the envs' episodes
+        are spread evenly over the horizon (``trainer.stagger``); empty when off.
+
+        All envs start together; with ``G = num_envs T / frames_per_batch`` batches to an
+        episode, a batch would otherwise hold the same ``T / G`` slots of every episode, and
+        each update would see one phase of the episode only. Resetting group ``k`` of ``G``
+        equal groups after iteration ``k + 1`` (``k < G - 1``; their first episode is cut short,
+        bootstrapped by the critic) leaves every batch with all phases. Envs without a fixed
+        horizon (gymnasium tasks) fall out of step by themselves and are left alone.
+        """
+        t = self.cfg.trainer
+        horizon = getattr(self.env, "max_episode_steps", None)
+        if not t.get("stagger", False) or horizon is None:
+            return []
+        span = t.num_envs * horizon
+        if span % t.frames_per_batch or t.num_envs % (span // t.frames_per_batch):
+            raise ValueError(
+                f"trainer.stagger=true needs episodes of a fixed length T and num_envs * T a "
+                f"multiple of frames_per_batch whose quotient G divides num_envs: got "
+                f"num_envs={t.num_envs}, T={horizon}, frames_per_batch={t.frames_per_batch}"
+            )
+        groups = torch.arange(t.num_envs).chunk(span // t.frames_per_batch)
+        return list(groups[:-1])
 
     def _make_collector(self) -> None:
         t = self.cfg.trainer
@@ -152,10 +180,13 @@ class Experiment:
         bar = tqdm(total=t.total_frames, initial=self.frames, disable=not t.get("progress", True),
                    unit="frames", dynamic_ncols=True)  # fmt: skip
         start = time.perf_counter()
+        stagger = self._stagger_groups()  # (re)applied after every (re)start
         with self._stop_signals():
-            for batch in self.collector if self.frames < t.total_frames else ():
+            for step, batch in enumerate(self.collector if self.frames < t.total_frames else ()):
                 self.iteration += 1
                 self.frames += batch.numel()
+                if step < len(stagger):
+                    self.collector.reset(index=stagger[step])
                 metrics = {**self._train_metrics(batch), **self.agent.update(batch)}
                 if self.iteration % t.eval_interval == 0:
                     metrics.update(self._evaluate(prefix="eval/"))
