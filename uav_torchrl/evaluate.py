@@ -38,7 +38,10 @@ def build_policy(cfg: DictConfig, env_overrides: list[str]):
     try:
         agent.load_checkpoint_state(payload["agent"])
     except (RuntimeError, KeyError) as err:
-        raise CheckpointError(f"{cfg.checkpoint} does not fit env {dict(env_cfg)}: {err}") from err
+        raise CheckpointError(
+            f"{cfg.checkpoint} does not fit the agent its config builds on env {dict(env_cfg)}: "
+            f"{err}"
+        ) from err
     return env, agent.policy, payload.get("name", "agent")
 
 

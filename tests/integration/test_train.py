@@ -182,3 +182,18 @@ def test_stagger_spreads_the_episodes_over_the_horizon(tmp_path):
     with pytest.raises(ValueError, match=r"trainer.stagger=true needs .* num_envs=3, T=10"):
         run(tmp_path, "trainer.stagger=true", "trainer.num_envs=3", "trainer.frames_per_batch=15",
             name="bad", base=base)._stagger_groups()  # fmt: skip
+
+
+def test_resume_reads_keys_a_checkpoint_predates_with_their_old_values(tmp_path):
+    from uav_torchrl.training.checkpoint import config_mismatch
+    from uav_torchrl.training.experiment import ABSENT, RESUMABLE
+
+    now = {"agent": {"actor": {"schedule_head": "auto"}}, "trainer": {"stagger": False}}
+    old = {"agent": {"actor": {}}, "trainer": {}}
+    assert config_mismatch(old, now, RESUMABLE, ABSENT) == [
+        "agent.actor.schedule_head: 'linear' (checkpoint) != 'auto' (now)"
+    ]
+    now["agent"]["actor"]["schedule_head"] = "linear"  # the override that resumes such a run
+    assert config_mismatch(old, now, RESUMABLE, ABSENT) == []
+    with pytest.raises(ValueError, match=r"trainer.stagger=1 must be true or false"):
+        run(tmp_path, "trainer.stagger=1")

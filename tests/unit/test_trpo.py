@@ -306,6 +306,7 @@ def test_separate_problems_keep_the_whole_policy_in_its_region(discrete_head):
     loss = trpo(actor, max_kl=1e-3, kl_constraint="separate", accept_ratio=0.0)
     report = loss.update_actor(batch(actor))
     assert report["accepted"].item() == 1
-    # two problems of at most max_kl each; with only each group's own KL bounded, this batch's
-    # update reached 2.1e-3 (factorized) and 2.6e-3 (joint)
+    # two problems of at most max_kl each (<= 4 max_kl in general, 2 max_kl when the steps do
+    # not interact: this batch gives 1.5e-3 and 1.6e-3); with only each group's own KL bounded,
+    # its update reached 2.1e-3 (factorized) and 2.6e-3 (joint)
     assert report["kl"].item() <= 2 * 1e-3

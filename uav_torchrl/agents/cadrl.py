@@ -169,7 +169,8 @@ class CADRL(nn.Module):
             ``schedule_head``: ``"linear"`` (the paper's: a linear layer on the trunk),
             ``"per_sensor"`` (adds a :class:`~uav_torchrl.modules.SensorScorer`, one MLP of
             ``scorer_cells`` shared by the sensors; UAV env, factorized discrete heads) or
-            ``"auto"`` (``per_sensor`` where it applies, else ``linear``).
+            ``"auto"`` (``per_sensor`` where it applies, else ``linear``; the ``agent=cadrl``
+            config's choice). Without the key: ``linear``.
         critic: keyword options of :func:`~uav_torchrl.modules.make_critic`.
         gamma, lmbda: GAE parameters (paper Table II: 0.99 and 0.95).
         device: where the networks live.
@@ -184,7 +185,8 @@ class CADRL(nn.Module):
         obs_dim = env.observation_spec[K.OBSERVATION].shape[-1]
         mask_key = K.SCHEDULE_MASK if K.SCHEDULE_MASK in env.observation_spec else None
         actor = dict(actor or {})
-        head, cells = actor.pop("schedule_head", "auto"), actor.pop("scorer_cells", (64, 64))
+        # no key: the paper's actor, as checkpoints from before the option was added were built
+        head, cells = actor.pop("schedule_head", "linear"), actor.pop("scorer_cells", (64, 64))
         if head not in ("auto", "linear", "per_sensor"):
             raise ValueError(
                 f"actor.schedule_head={head!r} must be 'auto', 'linear' or 'per_sensor'"

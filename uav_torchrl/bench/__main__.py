@@ -89,11 +89,15 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--seconds", type=float, default=3.0, help="time per measurement")
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--kernels", nargs="+", default=["torch", "cpp"],
-                        choices=["torch", "cpp"], help="env kernels to measure")  # fmt: skip
+                        choices=["torch", "cpp"],
+                        help="env kernels to measure (cpp only on --device cpu)")  # fmt: skip
     parser.add_argument("--write", type=Path, help="markdown file whose bench section to update")
     args = parser.parse_args(argv)
     tuned = tune_allocator()
-    results = run(args.batch_sizes, args.seconds, args.device, tuple(args.kernels))
+    kernels = tuple(k for k in args.kernels if k == "torch" or args.device == "cpu")
+    if not kernels:
+        parser.error(f"--kernels {' '.join(args.kernels)}: kernel=cpp runs on the CPU only")
+    results = run(args.batch_sizes, args.seconds, args.device, kernels)
     command = "python -m uav_torchrl.bench " + shlex.join(sys.argv[1:] if argv is None else argv)
     section = markdown(results, command, tuned)
     print(section)

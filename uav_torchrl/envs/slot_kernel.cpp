@@ -70,6 +70,18 @@ std::vector<torch::Tensor> slot(
   }
   const int64_t B = sn_has.size(0), N = sn_has.size(1), A = arrivals.stride(0);
   const int64_t D = 7 * N + 8;
+  // shapes the loop indexes with (the env guarantees them; a wrong caller gets an error)
+  TORCH_CHECK(arrivals.dim() == 2 && arrivals.size(0) == B && arrivals.size(1) >= N &&
+                  arrivals.stride(1) == 1 && arrivals.device().is_cpu(),
+              "slot kernel: arrivals must be CPU int16 [B, >= N] with unit inner stride");
+  TORCH_CHECK(uniforms.size(0) == B && uniforms.size(1) == 5, "slot kernel: uniforms [B, 5]");
+  TORCH_CHECK(node_x.size(1) == N + 1 && node_y.size(1) == N + 1 &&
+                  node_scale.size(1) == 2 * N + 2 && node_offset.size(1) == 2 * N + 2,
+              "slot kernel: node tables of width N + 1 and 2 N + 2");
+  TORCH_CHECK(schedule.numel() == B && offload.numel() == B && move.numel() == 2 * B,
+              "slot kernel: one action per env");
+  TORCH_CHECK(schedule.min().item<int64_t>() >= 0 && schedule.max().item<int64_t>() <= N,
+              "slot kernel: schedule out of {0..N}");
   auto f = sn_has.options();
   auto out_position = torch::empty({B, 2}, f), out_speed = torch::empty({B, 1}, f);
   auto out_heading = torch::empty({B, 1}, f), out_direction = torch::empty({B, 2}, f);

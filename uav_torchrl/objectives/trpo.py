@@ -67,7 +67,8 @@ class TRPOLoss(LossModule):
             (the continuous heads, then the discrete heads, see :func:`head_groups`), solved in
             turn, each maximising its own heads' ratio within a whole-policy ``KL <= max_kl``
             of where it starts, so the discrete actor does not wait on the continuous one's
-            budget and, after both, each head's KL is at most about ``2 max_kl``.
+            budget. After both the whole KL is at most ``(sqrt(KL_1) + sqrt(KL_2))^2 <= 4
+            max_kl`` to second order, about ``2 max_kl`` when the two steps hardly interact.
         critic_coef: weight of ``loss_critic``.
         entropy_coef: weight of an entropy bonus in the surrogate (0: none).
 

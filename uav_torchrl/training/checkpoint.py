@@ -69,17 +69,22 @@ def load_checkpoint(path: Path) -> dict[str, Any]:
     return payload
 
 
-def config_mismatch(saved: dict, current: dict, ignore: tuple[str, ...]) -> list[str]:
+def config_mismatch(
+    saved: dict, current: dict, ignore: tuple[str, ...], absent: dict[str, Any] | None = None
+) -> list[str]:
     """Dotted keys whose values differ between two nested config dicts (``ignore`` prefixes are
-    skipped): a resumed run must train the same thing."""
+    skipped): a resumed run must train the same thing. ``absent`` gives the value a key had
+    before it existed (a checkpoint's config without it is read with that value)."""
     out: list[str] = []
+    absent = absent or {}
 
     def walk(a: Any, b: Any, prefix: str) -> None:
         if prefix and any(prefix == p or prefix.startswith(p + ".") for p in ignore):
             return
         if isinstance(a, dict) and isinstance(b, dict):
             for key in sorted(set(a) | set(b)):
-                walk(a.get(key), b.get(key), f"{prefix}.{key}" if prefix else str(key))
+                name = f"{prefix}.{key}" if prefix else str(key)
+                walk(a.get(key, absent.get(name)), b.get(key), name)
         elif a != b:
             out.append(f"{prefix}: {a!r} (checkpoint) != {b!r} (now)")
 

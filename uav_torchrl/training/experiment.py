@@ -47,7 +47,15 @@ RESUMABLE = (
     "trainer.eval_interval",
     "trainer.checkpoint_interval",
     "trainer.eval_episodes",
+    "env.kernel",  # the same slot (floats may round differently)
 )
+# The values of config keys added after a checkpoint was written, for resuming it.
+ABSENT = {
+    "env.kernel": "torch",
+    "trainer.stagger": False,
+    "agent.actor.schedule_head": "linear",
+    "agent.actor.scorer_cells": [64, 64],
+}
 EPISODE_REWARD = "episode_reward"
 
 
@@ -75,6 +83,7 @@ class Experiment:
         checkpoint = self._validate()
         torch.manual_seed(self.cfg.seed)
         self._make_envs()
+        self._stagger = self._stagger_groups()
         self.agent = instantiate(self.cfg.agent, env=self.env, device=self.cfg.device)
         if checkpoint is not None:
             self._restore_progress(checkpoint)
@@ -96,12 +105,12 @@ class Experiment:
                 f"trainer.frames_per_batch={t.frames_per_batch} must be a multiple of "
                 f"trainer.num_envs={t.num_envs}"
             )
-        if t.get("stagger", False) not in (True, False):
+        if not isinstance(t.get("stagger", False), bool):
             raise ValueError(f"trainer.stagger={t.stagger!r} must be true or false")
         if not self.cfg.get("resume"):
             return None
         checkpoint = load_checkpoint(self.ckpt_path)
-        diff = config_mismatch(checkpoint["config"], self._plain_config(), RESUMABLE)
+        diff = config_mismatch(checkpoint["config"], self._plain_config(), RESUMABLE, ABSENT)
         if diff:
             raise CheckpointError(f"{self.ckpt_path} was trained with another config: {diff}")
         return checkpoint
@@ -121,8 +130,9 @@ class Experiment:
         episode, a batch would otherwise hold the same ``T / G`` slots of every episode, and
         each update would see one phase of the episode only. Resetting group ``k`` of ``G``
         equal groups after iteration ``k + 1`` (``k < G - 1``; their first episode is cut short,
-        bootstrapped by the critic) leaves every batch with all phases. Envs without a fixed
-        horizon (gymnasium tasks) fall out of step by themselves and are left alone.
+        bootstrapped by the critic) leaves every batch with all phases. ``T`` is the env's
+        ``max_episode_steps``; envs without one are left alone (gymnasium tasks whose episodes
+        end early fall out of step by themselves).
         """
         t = self.cfg.trainer
         horizon = getattr(self.env, "max_episode_steps", None)
@@ -180,7 +190,7 @@ class Experiment:
         bar = tqdm(total=t.total_frames, initial=self.frames, disable=not t.get("progress", True),
                    unit="frames", dynamic_ncols=True)  # fmt: skip
         start = time.perf_counter()
-        stagger = self._stagger_groups()  # (re)applied after every (re)start
+        stagger = self._stagger  # (re)applied after every (re)start
         with self._stop_signals():
             for step, batch in enumerate(self.collector if self.frames < t.total_frames else ()):
                 self.iteration += 1
