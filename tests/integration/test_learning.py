@@ -1,4 +1,4 @@
-"""Learning tests (``make test-slow``): a smoke budget beats random, 300k frames the heuristic."""
+"""Learning test (``make test-slow``): the make-train budget beats the heuristic and random."""
 
 import pytest
 from hydra import compose, initialize_config_dir
@@ -10,27 +10,15 @@ from uav_torchrl.training.experiment import Experiment
 
 
 @pytest.mark.slow
-def test_cadrl_smoke_budget_beats_random(tmp_path):
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        cfg = compose("config", overrides=["trainer=smoke", "trainer.total_frames=40000",
-                                           "trainer.eval_episodes=20", "logger=none"])  # fmt: skip
-    experiment = Experiment(cfg, tmp_path, name="cadrl")
-    report = experiment.run()
-    env = experiment.eval_env
-    env.set_seed(cfg.seed + 1)
-    rand = evaluate_policy(env, random_policy(env), 20, env.max_episode_steps)
-    assert report["metrics"]["cost"]["mean"] < rand["cost"]["mean"]
-
-
-@pytest.mark.slow
-def test_cadrl_default_budget_beats_the_aoi_heuristic(tmp_path):
-    # the make-train budget (300k frames, about 4 minutes here) with the per-sensor schedule head
+def test_cadrl_default_budget_beats_the_aoi_heuristic_and_random(tmp_path):
+    # the make-train budget (300k frames, about 4.5 minutes here) with the per-sensor schedule
+    # head; the deterministic policy is worse than random until about 130k frames
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
         cfg = compose("config", overrides=["logger=none", "trainer.progress=false"])
     experiment = Experiment(cfg, tmp_path, name="cadrl")
-    report = experiment.run()
-    env = experiment.eval_env
-    env.set_seed(cfg.seed + 1)  # the episodes of the final evaluation
-    greedy = evaluate_policy(env, greedy_policy(env), cfg.trainer.eval_episodes,
-                             env.max_episode_steps)  # fmt: skip
-    assert report["metrics"]["cost"]["mean"] < greedy["cost"]["mean"]
+    cost = experiment.run()["metrics"]["cost"]["mean"]
+    env, episodes = experiment.eval_env, cfg.trainer.eval_episodes
+    for policy in (greedy_policy(env), random_policy(env)):
+        env.set_seed(cfg.seed + 1)  # the episodes of the final evaluation
+        baseline = evaluate_policy(env, policy, episodes, env.max_episode_steps)
+        assert cost < baseline["cost"]["mean"]
