@@ -79,9 +79,7 @@ std::vector<torch::Tensor> slot(
                   node_scale.size(1) == 2 * N + 2 && node_offset.size(1) == 2 * N + 2,
               "slot kernel: node tables of width N + 1 and 2 N + 2");
   TORCH_CHECK(schedule.numel() == B && offload.numel() == B && move.numel() == 2 * B,
-              "slot kernel: one action per env");
-  TORCH_CHECK(schedule.min().item<int64_t>() >= 0 && schedule.max().item<int64_t>() <= N,
-              "slot kernel: schedule out of {0..N}");
+              "slot kernel: one action per env");  // their range: the env's _check_discrete
   auto f = sn_has.options();
   auto out_position = torch::empty({B, 2}, f), out_speed = torch::empty({B, 1}, f);
   auto out_heading = torch::empty({B, 1}, f), out_direction = torch::empty({B, 2}, f);

@@ -22,21 +22,19 @@ from uav_torchrl.envs.dynamics import State
 
 _SOURCE = Path(__file__).with_name("slot_kernel.cpp")
 
-# The constants in the order of the kernel's ``Const`` enum: (source, name), where source is
-# "c" for :func:`dynamics.constants` and "phy" for a :class:`physics.Physics` attribute.
+# The constants in the order of the kernel's ``Const`` enum, after the two link powers (sensor,
+# UAV): names of :func:`dynamics.constants`, then of :class:`physics.Physics` attributes.
 _CONSTANTS = (
-    ("link_up", None), ("link_dc", None), ("c", "uplink_threshold"), ("c", "tx_scheduled"),
-    ("c", "tx_alone"), ("c", "tx_power"), ("c", "packet_bits"), ("c", "solar_air"),
-    ("c", "solar_ground"), ("c", "energy_low"), ("c", "energy_resume"), ("c", "battery"),
-    ("c", "area"), ("c", "max_speed"), ("c", "max_turn"), ("c", "two_pi"), ("c", "half_slot"),
-    ("c", "inv_slot"), ("c", "slot"), ("c", "aoi_weight"), ("c", "energy_weight"),
-    ("c", "reward_scale"), ("c", "inv_horizon"), ("c", "inv_speed"), ("c", "inv_capacity"),
-    ("phy", "_mass"), ("phy", "_body_drag"), ("phy", "_weight_sq"), ("phy", "_per_rotor"),
-    ("phy", "_profile_thrust"), ("phy", "_profile"), ("phy", "_parasite"),
-    ("phy", "_induced_thrust"), ("phy", "_induced"), ("phy", "_rotors"), ("phy", "_altitude"),
-    ("phy", "_altitude_sq"), ("phy", "_los_scale"), ("phy", "_los_shift"),
-    ("phy", "_gain_exponent"), ("phy", "_ref_gain"), ("phy", "_nlos_gain"), ("phy", "_inv_noise"),
-    ("phy", "_bandwidth"),
+    "uplink_threshold", "tx_scheduled", "tx_alone", "tx_power", "packet_bits", "solar_air",
+    "solar_ground", "energy_low", "energy_resume", "battery", "area", "max_speed", "max_turn",
+    "two_pi", "half_slot", "inv_slot", "slot", "aoi_weight", "energy_weight", "reward_scale",
+    "inv_horizon", "inv_speed", "inv_capacity",
+)  # fmt: skip
+_PHYSICS = (
+    "_mass", "_body_drag", "_weight_sq", "_per_rotor", "_profile_thrust", "_profile",
+    "_parasite", "_induced_thrust", "_induced", "_rotors", "_altitude", "_altitude_sq",
+    "_los_scale", "_los_shift", "_gain_exponent", "_ref_gain", "_nlos_gain", "_inv_noise",
+    "_bandwidth",
 )  # fmt: skip
 
 _STATE_KEYS = (
@@ -64,14 +62,7 @@ def load() -> ModuleType:
 
 def constants(c: dict[str, Tensor], phy: physics.Physics) -> Tensor:
     """The kernel's constants vector, float32 ``[K]`` on the CPU."""
-    values = []
-    for source, name in _CONSTANTS:
-        if source == "link_up":
-            values.append(c["link_power"][0])
-        elif source == "link_dc":
-            values.append(c["link_power"][1])
-        else:
-            values.append(c[name] if source == "c" else getattr(phy, name))
+    values = [*c["link_power"], *(c[n] for n in _CONSTANTS), *(getattr(phy, n) for n in _PHYSICS)]
     return torch.stack(values).to(torch.float32).cpu().contiguous()
 
 
@@ -80,7 +71,7 @@ def step(
     offload: Tensor, arrivals: Tensor, uniforms: Tensor,
 ) -> tuple[State, Tensor, Tensor]:  # fmt: skip
     """The next state, the reward ``[B, 1]`` and the observation (see ``dynamics.step``);
-    ``consts`` is :func:`constants`."""
+    ``consts`` is :func:`constants`; the discrete actions must be in range (the env checks)."""
     out = load().slot(
         consts, s["position"], s["speed"], s["heading"], s["energy"], s["mode"], s["t"],
         s["sn_has"], s["sn_age"], s["uav_has"], s["uav_age"], s["aoi"],

@@ -79,8 +79,8 @@ class UAVDataCollectionEnv(EnvBase):
         self._dc = torch.tensor(cfg.dc_position, device=dev)
         self._physics = physics.Physics(cfg, dev)
         self._c = dynamics.constants(cfg, dev)
-        self._int = {k: torch.tensor(v, device=dev) for k, v in
-                     (("zero", 0), ("n_max", cfg.n_max), ("horizon", cfg.horizon))}  # fmt: skip
+        self._int = {k: torch.tensor(v, device=dev) for k, v in (("zero", 0), ("one", 1),
+                     ("n_max", cfg.n_max), ("horizon", cfg.horizon))}  # fmt: skip
         self._u_shift = torch.tensor(2.0**23 + 0.5, device=dev)
         self._u_scale = torch.tensor(2.0**-24, device=dev)
         if kernel == "cpp":
@@ -258,7 +258,7 @@ class UAVDataCollectionEnv(EnvBase):
         """Raises on a discrete action out of range (one device sync per step)."""
         c = self._int
         negative = torch.bitwise_or(schedule, offload) < c["zero"]
-        if bool((negative | (schedule > c["n_max"]) | (offload > self._c["one_i"])).any()):
+        if bool((negative | (schedule > c["n_max"]) | (offload > c["one"])).any()):
             n = self.config.n_max
             bad_schedule = (schedule < 0) | (schedule > n)
             field, allowed, values = (

@@ -338,27 +338,28 @@ class TRPOLoss(LossModule):
             old = self._dist(td)
             old_lp = head_log_probs(old, td, self.tensor_keys.action)
         x_start = get_flat_params(params)
-
-        def joint_surrogate() -> float:
-            with torch.no_grad():
-                new_lp = head_log_probs(self._dist(td), td, self.tensor_keys.action)
-                ratio = sum(new_lp[h] - old_lp[h] for h in old_lp).exp()
-                return (ratio * advantage.reshape(ratio.shape)).mean().item()
-
-        f_start, expected, backtracks, accepted = joint_surrogate(), 0.0, 0, []
+        # the surrogate at the start is mean(A): the ratio is 1 there
+        f_start, expected, backtracks, accepted = advantage.mean().item(), 0.0, 0, []
+        start = old  # the first problem starts from the policy before the update
         for group in head_groups(old):
-            step = self._group_step(td, old_lp, advantage, params, group)
+            step = self._group_step(td, old_lp, advantage, params, group, start)
+            start = None  # the next one from wherever this one ended
             if step is not None:
                 result, group_expected = step
                 expected += group_expected
                 backtracks += result.backtracks
                 accepted.append(result.accepted)
-        return self._report(td, old, x_start, get_flat_params(params), f_start,
-                            joint_surrogate(), expected, backtracks, any(accepted))  # fmt: skip
+        with torch.no_grad():
+            new = self._dist(td)
+            new_lp = head_log_probs(new, td, self.tensor_keys.action)
+            ratio = sum(new_lp[h] - old_lp[h] for h in old_lp).exp()
+            f_end = (ratio * advantage.reshape(ratio.shape)).mean().item()
+        return self._report(td, old, x_start, get_flat_params(params), f_start, f_end,
+                            expected, backtracks, any(accepted), new=new)  # fmt: skip
 
     def _group_step(
         self, td: TensorDictBase, old_lp: dict[str, Tensor], advantage: Tensor,
-        params: list[Tensor], group: list[str],
+        params: list[Tensor], group: list[str], start: D.Distribution | None = None,
     ) -> tuple[LineSearchResult, float] | None:  # fmt: skip
         """One actor's TRPO problem: maximise ``mean(pi_g / pi_g,old A)`` over every parameter
         (``pi_g`` the product of the group's heads), subject to the whole policy's KL from where
@@ -366,7 +367,8 @@ class TRPOLoss(LossModule):
         moving the other actor's heads (with only the group's own KL, a later problem's trunk
         step moved the continuous head far outside its region). Keeps the step only when the line
         search accepts it; returns the search's result and the expected improvement of the full
-        step, None when there is no gradient."""
+        step, None when there is no gradient. ``start`` is the policy at the current parameters
+        on ``td`` when the caller has it."""
 
         def surrogate() -> tuple[Tensor, D.Distribution]:
             new = self._dist(td)
@@ -378,8 +380,9 @@ class TRPOLoss(LossModule):
         f0, g = value.item(), flat_grad(value, params)
         if not (g.any() and g.isfinite().all()):
             return None
-        with torch.no_grad():
-            start = self._dist(td)  # the policy this problem starts from
+        if start is None:
+            with torch.no_grad():
+                start = self._dist(td)  # the policy this problem starts from
         ftd, fstart = self._fisher_batch(td, start)
         fvp = fisher_vector_product(
             lambda: sum(kl.mean() for kl in head_kls(fstart, self._dist(ftd)).values()),
@@ -454,8 +457,9 @@ class TRPOLoss(LossModule):
     def _report(
         self, td: TensorDictBase, old: D.Distribution, x0: Tensor, x: Tensor, f0: float,
         f: float, expected: float, backtracks: int, accepted: bool,
+        new: D.Distribution | None = None,
     ) -> TensorDictBase:  # fmt: skip
-        new = self._dist(td)
+        new = self._dist(td) if new is None else new
         kls = {k: v.mean() for k, v in head_kls(old, new).items()}
         entropies = {k: v.mean() for k, v in head_entropies(new).items()}
         out = {
