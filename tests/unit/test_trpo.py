@@ -13,6 +13,8 @@ from torchrl.data import Bounded, Categorical, Composite
 from tests.conftest import make_env
 from uav_torchrl.modules import JointCategorical, make_actor, make_critic
 from uav_torchrl.objectives import (
+    GaussNewtonFisher,
+    HessianFisher,
     TRPOLoss,
     backtracking_line_search,
     conjugate_gradient,
@@ -96,9 +98,12 @@ def test_conjugate_gradient_matches_a_direct_solve():
     m = torch.randn(20, 20, generator=gen, dtype=torch.float64)
     a = m @ m.T + 0.5 * torch.eye(20, dtype=torch.float64)
     b = torch.randn(20, generator=gen, dtype=torch.float64)
-    x = conjugate_gradient(lambda v: a @ v, b, iters=60, residual_tol=1e-20)
+    x, quadratic = conjugate_gradient(lambda v: a @ v, b, iters=60, residual_tol=1e-20)
     torch.testing.assert_close(x, torch.linalg.solve(a, b))
-    assert conjugate_gradient(lambda v: a @ v, torch.zeros(20, dtype=torch.float64)).eq(0).all()
+    torch.testing.assert_close(quadratic, x @ a @ x)
+    short = conjugate_gradient(lambda v: a @ v, b, iters=3)  # x^T A x also before convergence
+    torch.testing.assert_close(short.quadratic, short.x @ a @ short.x)
+    assert conjugate_gradient(lambda v: a @ v, torch.zeros(20, dtype=torch.float64)).x.eq(0).all()
 
 
 @pytest.mark.parametrize("discrete_head", ["factorized", "joint"])
@@ -114,6 +119,69 @@ def test_fisher_vector_product_is_the_explicit_fisher(discrete_head):
     for seed in range(3):
         v = torch.randn(fisher.shape[0], generator=torch.Generator().manual_seed(seed))
         torch.testing.assert_close(fvp(v), fisher @ v + 0.1 * v, atol=1e-5, rtol=1e-4)
+
+
+def head_kl_hessians(actor, td) -> dict[str, torch.Tensor]:
+    """The explicit Hessian of each head's mean KL at theta = theta_old."""
+    named = [(n, p) for n, p in actor.named_parameters() if p.requires_grad]
+    sizes = [p.numel() for _, p in named]
+    inputs = td.select("observation", "schedule_mask")
+    with torch.no_grad():
+        old = actor.get_dist(inputs)
+
+    def kl_at(theta: torch.Tensor, head: str) -> torch.Tensor:
+        values = TensorDict.from_module(actor).clone()
+        for (name, p), chunk in zip(named, theta.split(sizes), strict=True):
+            values.set(tuple(name.split(".")), chunk.view_as(p))
+        with values.to_module(actor):
+            return head_kls(old, actor.get_dist(inputs))[head].mean()
+
+    theta = get_flat_params(params_of(actor))
+    return {
+        head: torch.autograd.functional.hessian(lambda x, head=head: kl_at(x, head), theta)
+        for head in head_kls(old, old)
+    }
+
+
+@pytest.mark.parametrize("discrete_head", ["factorized", "joint"])
+def test_gauss_newton_fvp_is_the_explicit_fisher_and_splits_by_head(discrete_head):
+    actor = tiny_actor(discrete_head)
+    td = batch(actor)
+    hessians = head_kl_hessians(actor, td)
+    fisher = sum(hessians.values())
+    torch.testing.assert_close(fisher, kl_hessian(actor, td), atol=1e-5, rtol=1e-4)
+    loss = trpo(actor, fvp="gauss_newton", damping=0.1)
+    assert loss.fvp == "gauss_newton"
+    fvp = loss._fisher(td, None)
+    assert isinstance(fvp, GaussNewtonFisher)
+    exact = trpo(actor, fvp="double_backprop", damping=0.1)._fisher(td, None)
+    assert isinstance(exact, HessianFisher)
+    for seed in range(3):
+        v = torch.randn(fisher.shape[0], generator=torch.Generator().manual_seed(seed))
+        torch.testing.assert_close(fvp(v), fisher @ v + 0.1 * v, atol=1e-5, rtol=1e-4)
+        for method in (fvp, exact):
+            quadratics = method.quadratics(v)
+            assert set(quadratics) == set(hessians)
+            for head, h in hessians.items():
+                expected = v @ h @ v + 0.1 * v @ v
+                torch.testing.assert_close(quadratics[head], expected, atol=1e-5, rtol=1e-4)
+
+
+@pytest.mark.parametrize("kl_constraint", ["joint", "per_head", "separate"])
+def test_both_fisher_products_give_the_same_update(kl_constraint):
+    reports, steps = {}, {}
+    for method in ("gauss_newton", "double_backprop"):
+        actor = tiny_actor()
+        td = batch(actor)
+        before = get_flat_params(params_of(actor))
+        reports[method] = trpo(actor, kl_constraint=kl_constraint, fvp=method).update_actor(td)
+        steps[method] = get_flat_params(params_of(actor)) - before
+    assert reports["gauss_newton"]["accepted"].item() == 1
+    torch.testing.assert_close(steps["gauss_newton"], steps["double_backprop"],
+                               atol=1e-5, rtol=1e-3)  # fmt: skip
+    for key in ("kl", "surrogate_after", "backtracks"):
+        torch.testing.assert_close(reports["gauss_newton"][key], reports["double_backprop"][key],
+                                   atol=1e-6, rtol=1e-3)  # fmt: skip
 
 
 def test_backtracking_line_search_shrinks_until_improvement():
@@ -278,6 +346,8 @@ def test_fisher_fraction_is_validated():
     actor = make_actor(Categorical(3), 4, trunk_cells=(8,), mask_key=None)
     with _pytest.raises(ValueError, match=r"fisher_fraction=0.0 out of range"):
         TRPOLoss(actor, make_critic(4, cells=(8,)), fisher_fraction=0.0)
+    with _pytest.raises(ValueError, match=r"fvp='exact' must be 'gauss_newton' or"):
+        TRPOLoss(actor, make_critic(4, cells=(8,)), fvp="exact")
 
 
 @pytest.mark.parametrize("discrete_head", ["factorized", "joint"])

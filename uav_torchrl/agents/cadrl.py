@@ -11,6 +11,7 @@ from collections.abc import Callable
 from typing import Any
 
 import torch
+import torch.nn.functional as F
 from tensordict import TensorDictBase
 from torch import nn
 from torchrl.envs import EnvBase
@@ -40,7 +41,7 @@ class TRPOUpdate:
         actor, critic: the agent's modules.
         gamma, lmbda: GAE discount and lambda.
         max_kl, damping, cg_iters, backtrack_iters, backtrack_coeff, kl_constraint,
-            fisher_fraction: TRPO options (see :class:`~uav_torchrl.objectives.TRPOLoss`).
+            fisher_fraction, fvp: TRPO options (see :class:`~uav_torchrl.objectives.TRPOLoss`).
         critic_lr, critic_epochs, minibatch_size: the critic's regression.
         normalize_advantage: standardise advantages over the batch before the actor step.
     """
@@ -49,13 +50,13 @@ class TRPOUpdate:
         self, actor: nn.Module, critic: nn.Module, *, gamma: float = 0.99, lmbda: float = 0.95,
         max_kl: float = 0.01, damping: float = 0.1, cg_iters: int = 10, backtrack_iters: int = 10,
         backtrack_coeff: float = 0.8, kl_constraint: str = "joint", fisher_fraction: float = 1.0,
-        critic_lr: float = 1e-3,
+        fvp: str = "gauss_newton", critic_lr: float = 1e-3,
         critic_epochs: int = 5, minibatch_size: int = 64, normalize_advantage: bool = True,
     ) -> None:  # fmt: skip
         self.loss = TRPOLoss(
             actor, critic, max_kl=max_kl, damping=damping, cg_iters=cg_iters,
             backtrack_iters=backtrack_iters, backtrack_coeff=backtrack_coeff,
-            kl_constraint=kl_constraint, fisher_fraction=fisher_fraction,
+            kl_constraint=kl_constraint, fisher_fraction=fisher_fraction, fvp=fvp,
         )  # fmt: skip
         self.loss.make_value_estimator(ValueEstimators.GAE, gamma=gamma, lmbda=lmbda)
         self.critic = critic
@@ -82,9 +83,12 @@ class TRPOUpdate:
         net, coef = self.critic.module, self.loss.critic_coef
         inputs, target = flat.get(key), flat.get("value_target").reshape(-1, 1)
         losses = []
-        for _ in range(self.critic_epochs):
-            for idx in _minibatches(flat.numel(), self.minibatch_size, flat.device):
-                loss = coef * (net(inputs[idx]) - target[idx]).pow(2).mean()
+        for _ in range(self.critic_epochs):  # one shuffle an epoch, minibatches are its slices
+            order = torch.randperm(flat.numel(), device=flat.device)
+            shuffled = zip(inputs[order].split(self.minibatch_size),
+                           target[order].split(self.minibatch_size), strict=True)  # fmt: skip
+            for x, y in shuffled:
+                loss = coef * F.mse_loss(net(x), y)
                 self.optimizer.zero_grad(set_to_none=True)
                 loss.backward()
                 self.optimizer.step()

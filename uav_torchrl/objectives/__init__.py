@@ -1,6 +1,9 @@
 """Losses of the learning agents: TRPO and its pure building blocks (SPEC 4)."""
 
 from uav_torchrl.objectives.functional import (
+    CGResult,
+    GaussNewtonFisher,
+    HessianFisher,
     LineSearchResult,
     backtracking_line_search,
     conjugate_gradient,
@@ -14,6 +17,9 @@ from uav_torchrl.objectives.heads import head_entropies, head_kls, head_log_prob
 from uav_torchrl.objectives.trpo import TRPOLoss
 
 __all__ = [
+    "CGResult",
+    "GaussNewtonFisher",
+    "HessianFisher",
     "LineSearchResult",
     "TRPOLoss",
     "backtracking_line_search",

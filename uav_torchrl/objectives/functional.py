@@ -1,10 +1,11 @@
 """Pure functions of the TRPO update (Schulman et al. 2015, "Trust Region Policy Optimization",
-appendix C): flat parameters and gradients, the exact Fisher-vector product, conjugate gradient,
-the backtracking line search, and the critic's explained variance."""
+appendix C): flat parameters and gradients, the exact Fisher-vector product (by double
+backpropagation, or as the Gauss-Newton product ``J^T H J v`` through the network's outputs),
+conjugate gradient, the backtracking line search, and the critic's explained variance."""
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import NamedTuple
 
 import torch
@@ -61,9 +62,134 @@ def fisher_vector_product(
     return fvp
 
 
+class HessianFisher:
+    """The interface of :class:`GaussNewtonFisher` by double backpropagation
+    (:func:`fisher_vector_product`): ``kl_terms()`` gives the mean KL terms from the current
+    policy at the current parameters (one graph per call)."""
+
+    def __init__(
+        self,
+        kl_terms: Callable[[], Mapping[str, Tensor]],
+        params: Sequence[Tensor],
+        damping: float,
+    ) -> None:
+        self._terms, self.params, self.damping = kl_terms, list(params), damping
+        self._fvp = fisher_vector_product(lambda: sum(kl_terms().values()), self.params, damping)
+
+    def __call__(self, v: Tensor) -> Tensor:
+        return self._fvp(v)
+
+    def quadratics(self, v: Tensor) -> dict[str, Tensor]:
+        """``v^T (F_k + damping I) v`` for each KL term ``k``, one graph each."""
+        out = {}
+        for name in self._terms():
+            fvp = fisher_vector_product(
+                lambda name=name: self._terms()[name], self.params, self.damping
+            )
+            out[name] = v @ fvp(v)
+        return out
+
+
+class GaussNewtonFisher:
+    """``v -> (F + damping I) v`` for the Fisher ``F`` of a policy whose distribution is a
+    function of network outputs ``o(theta)``: ``F = J^T H J`` with ``J = do/dtheta`` and ``H``
+    the Hessian of the mean KL in the outputs (Martens 2014; Schraudolph 2002).
+
+    At the current parameters, where the KL is taken from the current (detached) policy, the KL
+    and its gradient in ``o`` are zero, so ``J^T H J`` is the KL's whole Hessian in ``theta``:
+    the same exact Fisher as :func:`fisher_vector_product`, computed with cheaper passes. ``J v``
+    is the derivative in ``u`` of the linear map ``u -> J^T u`` (one graph built once, one
+    backward per product), ``H`` acts on the few outputs only, and ``J^T`` is one backward
+    through the outputs' retained graph, instead of a backward through a backward.
+
+    Args:
+        outputs: the network's outputs at the current parameters, with their graph.
+        params: the parameters (the product's coordinates, in order).
+        kl_terms: maps outputs (leaves standing in for ``outputs``) to the mean KL terms from
+            the current policy (e.g. one per head); ``F`` is the Hessian of their sum.
+        damping: added to the Fisher, ``F + damping I``.
+    """
+
+    def __init__(
+        self,
+        outputs: Sequence[Tensor],
+        params: Sequence[Tensor],
+        kl_terms: Callable[[list[Tensor]], Mapping[str, Tensor]],
+        damping: float,
+    ) -> None:
+        self.params, self.damping = list(params), damping
+        self.outputs = [o for o in outputs if o.requires_grad]
+        self._sizes = [p.numel() for p in self.params]
+        self._u = [torch.zeros_like(o, requires_grad=True) for o in self.outputs]
+        transpose = torch.autograd.grad(
+            self.outputs, self.params, grad_outputs=self._u, create_graph=True, allow_unused=True
+        )  # J^T u, linear in u
+        self._transpose = [(t, i) for i, t in enumerate(transpose) if t is not None]
+        self._leaves = [o.detach().requires_grad_() for o in self.outputs]
+        self._terms = kl_terms(self._leaves)
+        self._term_grads: dict[str, tuple[Tensor | None, ...]] | None = None  # on first use
+        total = sum(self._terms.values())
+        self._grad = torch.autograd.grad(total, self._leaves, create_graph=True, allow_unused=True)
+
+    def jvp(self, v: Tensor) -> list[Tensor]:
+        """``J v``, one tensor per output."""
+        chunks = v.split(self._sizes)
+        jv = torch.autograd.grad(
+            [t for t, _ in self._transpose], self._u,
+            grad_outputs=[chunks[i].view_as(self.params[i]) for _, i in self._transpose],
+            retain_graph=True, allow_unused=True,
+        )  # fmt: skip
+        return [torch.zeros_like(u) if g is None else g for g, u in zip(jv, self._u, strict=True)]
+
+    def _hessian(self, grads: Sequence[Tensor | None], w: Sequence[Tensor]) -> list[Tensor]:
+        """``H w`` for the KL whose output gradients (with graph) are ``grads``."""
+        pairs = [(g, x, leaf) for g, x, leaf in zip(grads, w, self._leaves, strict=True)
+                 if g is not None and g.requires_grad]  # fmt: skip
+        if not pairs:
+            return [torch.zeros_like(x) for x in w]
+        hw = torch.autograd.grad(
+            [g for g, _, _ in pairs], self._leaves, grad_outputs=[x for _, x, _ in pairs],
+            retain_graph=True, allow_unused=True,
+        )  # fmt: skip
+        return [torch.zeros_like(x) if h is None else h for h, x in zip(hw, w, strict=True)]
+
+    def __call__(self, v: Tensor) -> Tensor:
+        hjv = self._hessian(self._grad, self.jvp(v))
+        grads = torch.autograd.grad(
+            self.outputs, self.params, grad_outputs=hjv, retain_graph=True, allow_unused=True
+        )
+        flat = torch.cat([(torch.zeros_like(p) if g is None else g).reshape(-1)
+                          for g, p in zip(grads, self.params, strict=True)])  # fmt: skip
+        return flat + self.damping * v
+
+    def quadratics(self, v: Tensor) -> dict[str, Tensor]:
+        """``v^T (F_k + damping I) v`` for each KL term ``k`` (``F = sum_k F_k``), from one
+        ``J v``."""
+        if self._term_grads is None:
+            self._term_grads = {
+                name: torch.autograd.grad(kl, self._leaves, create_graph=True, allow_unused=True)
+                for name, kl in self._terms.items()
+            }
+        jv, vv = self.jvp(v), v @ v
+        out = {}
+        for name, grads in self._term_grads.items():
+            hjv = self._hessian(grads, jv)
+            out[name] = sum((a * b).sum() for a, b in zip(jv, hjv, strict=True)) + self.damping * vv
+        return out
+
+
+class CGResult(NamedTuple):
+    """Outcome of :func:`conjugate_gradient`: the solution ``x`` and ``x^T A x``, from the
+    iteration's own products (``A x = b - r``), so that the trust-region scale needs no product
+    more."""
+
+    x: Tensor
+    quadratic: Tensor
+
+
 def conjugate_gradient(
     fvp: Callable[[Tensor], Tensor], b: Tensor, iters: int = 10, residual_tol: float = 1e-10
-) -> Tensor:
+) -> CGResult:
     """Approximately solves ``A x = b`` for a symmetric positive-definite ``A`` given only
     ``fvp(v) = A v`` (Hestenes and Stiefel 1952; TRPO appendix C), starting from ``x = 0``."""
     x = torch.zeros_like(b)
@@ -79,7 +205,7 @@ def conjugate_gradient(
         rr_new = r @ r
         p = r + (rr_new / rr) * p
         rr = rr_new
-    return x
+    return CGResult(x, x @ b - x @ r)
 
 
 class LineSearchResult(NamedTuple):

@@ -9,6 +9,7 @@ diagnostics; the critic is regressed separately on the GAE targets with :meth:`c
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Literal
 
@@ -32,11 +33,12 @@ from torchrl.objectives import LossModule
 from torchrl.objectives.utils import ValueEstimators, dispatch_value_estimator
 
 from uav_torchrl.objectives.functional import (
+    GaussNewtonFisher,
+    HessianFisher,
     LineSearchResult,
     backtracking_line_search,
     conjugate_gradient,
     explained_variance,
-    fisher_vector_product,
     flat_grad,
     get_flat_params,
     set_flat_params,
@@ -44,6 +46,9 @@ from uav_torchrl.objectives.functional import (
 from uav_torchrl.objectives.heads import head_entropies, head_groups, head_kls, head_log_probs
 
 KLConstraint = Literal["joint", "per_head", "separate"]
+FVPMethod = Literal["gauss_newton", "double_backprop"]
+# Where a problem ended: the policy there with its graph (None when not kept), and detached.
+Ended = tuple[D.Distribution | None, D.Distribution]
 
 
 class TRPOLoss(LossModule):
@@ -69,6 +74,12 @@ class TRPOLoss(LossModule):
             of where it starts, so the discrete actor does not wait on the continuous one's
             budget. After both the whole KL is at most ``(sqrt(KL_1) + sqrt(KL_2))^2 <= 4
             max_kl`` to second order, about ``2 max_kl`` when the two steps hardly interact.
+        fvp: how the exact Fisher-vector products are computed: ``"gauss_newton"``, ``J^T H J v``
+            through the distribution's parameters (:class:`GaussNewtonFisher`; the per-head
+            quadratics of ``per_head`` come from one product), or ``"double_backprop"``, the
+            Hessian-vector product of the KL (TRPO appendix C.1). Both are the KL's Hessian at the
+            current parameters; ``gauss_newton`` needs an actor whose distribution is built from
+            its network's outputs (``get_dist_params``), and falls back otherwise.
         critic_coef: weight of ``loss_critic``.
         entropy_coef: weight of an entropy bonus in the surrogate (0: none).
 
@@ -125,6 +136,7 @@ class TRPOLoss(LossModule):
         accept_ratio: float = 0.1,
         fisher_fraction: float = 1.0,
         kl_constraint: KLConstraint = "joint",
+        fvp: FVPMethod = "gauss_newton",
         critic_coef: float = 1.0,
         entropy_coef: float = 0.0,
     ) -> None:
@@ -132,6 +144,8 @@ class TRPOLoss(LossModule):
             raise ValueError(
                 f"kl_constraint={kl_constraint!r} must be 'joint', 'per_head' or 'separate'"
             )
+        if fvp not in ("gauss_newton", "double_backprop"):
+            raise ValueError(f"fvp={fvp!r} must be 'gauss_newton' or 'double_backprop'")
         if max_kl <= 0 or damping < 0 or cg_iters < 1 or backtrack_iters < 1:
             raise ValueError("need max_kl > 0, damping >= 0, cg_iters >= 1, backtrack_iters >= 1")
         if not 0 < backtrack_coeff < 1:
@@ -146,6 +160,10 @@ class TRPOLoss(LossModule):
         if not 0.0 < fisher_fraction <= 1.0:
             raise ValueError(f"fisher_fraction={fisher_fraction} out of range: allowed (0, 1]")
         self.fisher_fraction = fisher_fraction
+        split = hasattr(actor_network, "get_dist_params") and not getattr(
+            actor_network, "return_composite", False
+        )  # the distribution is built from the network's outputs
+        self.fvp = fvp if split else "double_backprop"
         self.critic_coef, self.entropy_coef = critic_coef, entropy_coef
         log_prob_keys, action_keys = actor_network.log_prob_keys, actor_network.dist_sample_keys
         single = len(log_prob_keys) == 1
@@ -219,6 +237,55 @@ class TRPOLoss(LossModule):
             inputs = tensordict.select(*self.actor_network.in_keys, strict=False)
             return self.actor_network.get_dist(inputs)
 
+    def _outputs(self, tensordict: TensorDictBase) -> TensorDictBase:
+        """The distribution's parameters on the batch (the network's outputs)."""
+        with self.actor_network_params.to_module(self.actor_network):
+            inputs = tensordict.select(*self.actor_network.in_keys, strict=False)
+            return self.actor_network.get_dist_params(inputs)
+
+    def _forward(self, tensordict: TensorDictBase) -> tuple[D.Distribution, D.Distribution]:
+        """The policy at the current parameters on the batch, with its graph, and the same
+        policy detached (the reference of a KL from here), from one forward pass."""
+        if self.fvp == "double_backprop":
+            with torch.no_grad():
+                detached = self._dist(tensordict)
+            return self._dist(tensordict), detached
+        out = self._outputs(tensordict)
+        build = self.actor_network.build_dist_from_params
+        return build(out), build(out.detach())
+
+    def _fisher(self, td: TensorDictBase, start: D.Distribution | None) -> Callable:
+        """The Fisher-vector product ``v -> (F + damping I) v`` at the current parameters, on a
+        random ``fisher_fraction`` of the batch (the whole batch at 1), with ``quadratics(v)``:
+        ``v^T (F_h + damping I) v`` per head. ``start`` is the detached policy at the current
+        parameters on ``td``, when the caller has it."""
+        params = self._actor_params()
+        if self.fisher_fraction < 1.0:
+            n = td.numel()
+            keep = max(1, round(n * self.fisher_fraction))
+            inputs = td.select(*self.actor_network.in_keys, strict=False).reshape(-1)
+            td, start = inputs[torch.randperm(n, device=td.device)[:keep]], None
+        if self.fvp == "double_backprop":
+            if start is None:
+                with torch.no_grad():
+                    start = self._dist(td)
+            return HessianFisher(
+                lambda: {k: v.mean() for k, v in head_kls(start, self._dist(td)).items()},
+                params, self.damping,
+            )  # fmt: skip
+        out = self._outputs(td)
+        keys = [k for k, v in out.items(True, True) if v.requires_grad]
+        reference, build = out.detach(), self.actor_network.build_dist_from_params
+        start = build(reference)
+
+        def kl_terms(leaves: list[Tensor]) -> dict[str, Tensor]:
+            values = reference.clone(False)
+            for key, leaf in zip(keys, leaves, strict=True):
+                values.set(key, leaf)
+            return {k: v.mean() for k, v in head_kls(start, build(values)).items()}
+
+        return GaussNewtonFisher([out.get(k) for k in keys], params, kl_terms, self.damping)
+
     def _log_prob(self, dist: D.Distribution, tensordict: TensorDictBase) -> Tensor:
         """Joint log-prob of the batch's action ``[*B]``: the **sum** over the heads."""
         if not isinstance(dist, CompositeDistribution):
@@ -291,41 +358,42 @@ class TRPOLoss(LossModule):
         params = self._actor_params()
         if self.kl_constraint == "separate":
             return self._update_heads_separately(td, advantage, params)
-        with torch.no_grad():
-            old = self._dist(td)
-            old_log_prob = self._log_prob(old, td)
+        current, old = self._forward(td)
+        old_log_prob = self._log_prob(old, td)
 
-        def surrogate() -> tuple[Tensor, D.Distribution]:
-            new = self._dist(td)
+        def surrogate(new: D.Distribution) -> Tensor:
             ratio = (self._log_prob(new, td) - old_log_prob).exp()
             value = (ratio * advantage.reshape(ratio.shape)).mean()
             if self.entropy_coef:
                 value = value + self.entropy_coef * sum(
                     h.mean() for h in head_entropies(new).values()
                 )
-            return value, new
+            return value
 
-        value, _ = surrogate()
+        value = surrogate(current)
         f0, g = value.item(), flat_grad(value, params)
         x0 = get_flat_params(params)
-        step = self._full_step(td, old, params, g) if g.any() and g.isfinite().all() else None
+        step = self._full_step(td, old, g) if g.any() and g.isfinite().all() else None
         if step is None:
-            return self._report(td, old, x0, x0, f0, f0, 0.0, 0, False)
+            return self._report(old, old, x0, x0, f0, f0, 0.0, 0, False)
         expected = (g @ step).item()
+        last: list[D.Distribution] = []
 
         def evaluate(x: Tensor) -> tuple[float, bool]:
             set_flat_params(params, x)
             with torch.no_grad():
-                value, new = surrogate()
-                return value.item(), self._feasible(head_kls(old, new))
+                new = self._dist(td)
+                last[:] = [new]
+                return surrogate(new).item(), self._feasible(head_kls(old, new))
 
         result = backtracking_line_search(
             evaluate, x0, step, expected, f0=f0, max_backtracks=self.backtrack_iters,
             coeff=self.backtrack_coeff, accept_ratio=self.accept_ratio,
         )  # fmt: skip
         set_flat_params(params, result.params)
+        new = last[0] if result.accepted else old  # the last evaluation is the accepted one
         return self._report(
-            td, old, x0, result.params, f0, result.objective, expected, result.backtracks,
+            old, new, x0, result.params, f0, result.objective, expected, result.backtracks,
             result.accepted,
         )  # fmt: skip
 
@@ -334,115 +402,98 @@ class TRPOLoss(LossModule):
     ) -> TensorDictBase:
         """The paper's Algorithm 1: one TRPO problem per actor (the continuous heads, then the
         discrete heads), solved in turn (see ``kl_constraint``)."""
-        with torch.no_grad():
-            old = self._dist(td)
-            old_lp = head_log_probs(old, td, self.tensor_keys.action)
+        current, old = self._forward(td)
+        old_lp = head_log_probs(old, td, self.tensor_keys.action)
         x_start = get_flat_params(params)
         # the surrogate at the start is mean(A): the ratio is 1 there
         f_start, expected, backtracks, accepted = advantage.mean().item(), 0.0, 0, []
-        start = old  # the first problem starts from the policy before the update
-        for group in head_groups(old):
-            step = self._group_step(td, old_lp, advantage, params, group, start)
-            start = None  # the next one from wherever this one ended
+        new, forward = old, (current, old)  # the policy where the next problem starts
+        groups = head_groups(old)
+        for i, group in enumerate(groups):
+            following = i + 1 < len(groups)
+            step = self._group_step(td, old_lp, advantage, params, group, *forward,
+                                    keep_graph=following)  # fmt: skip
+            forward = ()  # the next one from wherever this one ended
             if step is not None:
-                result, group_expected = step
+                result, group_expected, ended = step
                 expected += group_expected
                 backtracks += result.backtracks
                 accepted.append(result.accepted)
+                if result.accepted:
+                    new = ended[1]
+                    forward = ended if ended[0] is not None else ()
         with torch.no_grad():
-            new = self._dist(td)
             new_lp = head_log_probs(new, td, self.tensor_keys.action)
             ratio = sum(new_lp[h] - old_lp[h] for h in old_lp).exp()
             f_end = (ratio * advantage.reshape(ratio.shape)).mean().item()
-        return self._report(td, old, x_start, get_flat_params(params), f_start, f_end,
-                            expected, backtracks, any(accepted), new=new)  # fmt: skip
+        return self._report(old, new, x_start, get_flat_params(params), f_start, f_end,
+                            expected, backtracks, any(accepted))  # fmt: skip
 
     def _group_step(
         self, td: TensorDictBase, old_lp: dict[str, Tensor], advantage: Tensor,
-        params: list[Tensor], group: list[str], start: D.Distribution | None = None,
-    ) -> tuple[LineSearchResult, float] | None:  # fmt: skip
+        params: list[Tensor], group: list[str], current: D.Distribution | None = None,
+        start: D.Distribution | None = None, *, keep_graph: bool = False,
+    ) -> tuple[LineSearchResult, float, Ended] | None:  # fmt: skip
         """One actor's TRPO problem: maximise ``mean(pi_g / pi_g,old A)`` over every parameter
         (``pi_g`` the product of the group's heads), subject to the whole policy's KL from where
         this problem starts ``<= max_kl``. The whole policy's Fisher keeps the shared trunk from
         moving the other actor's heads (with only the group's own KL, a later problem's trunk
         step moved the continuous head far outside its region). Keeps the step only when the line
-        search accepts it; returns the search's result and the expected improvement of the full
-        step, None when there is no gradient. ``start`` is the policy at the current parameters
-        on ``td`` when the caller has it."""
+        search accepts it; returns the search's result, the expected improvement of the full
+        step and :meth:`_forward` at the accepted parameters; None when there is no gradient.
+        ``current`` and ``start`` are :meth:`_forward` at the current parameters when the caller
+        has it. With ``keep_graph``, the line search's evaluations keep their graph, so that the
+        accepted one is the next problem's forward pass (the policy with its graph is None
+        otherwise)."""
 
-        def surrogate() -> tuple[Tensor, D.Distribution]:
-            new = self._dist(td)
+        def surrogate(new: D.Distribution) -> Tensor:
             new_lp = head_log_probs(new, td, self.tensor_keys.action)
             ratio = sum(new_lp[h] - old_lp[h] for h in group).exp()
-            return (ratio * advantage.reshape(ratio.shape)).mean(), new
+            return (ratio * advantage.reshape(ratio.shape)).mean()
 
-        value, _ = surrogate()
+        if current is None:
+            current, start = self._forward(td)  # start: the policy this problem starts from
+        value = surrogate(current)
         f0, g = value.item(), flat_grad(value, params)
         if not (g.any() and g.isfinite().all()):
             return None
-        if start is None:
-            with torch.no_grad():
-                start = self._dist(td)  # the policy this problem starts from
-        ftd, fstart = self._fisher_batch(td, start)
-        fvp = fisher_vector_product(
-            lambda: sum(kl.mean() for kl in head_kls(fstart, self._dist(ftd)).values()),
-            params, self.damping,
-        )  # fmt: skip
-        s = conjugate_gradient(fvp, g, self.cg_iters)
-        quadratic = 0.5 * s @ fvp(s)
+        s, quadratic = conjugate_gradient(self._fisher(td, start), g, self.cg_iters)
+        quadratic = 0.5 * quadratic
         if not (quadratic > 0 and quadratic.isfinite()):
             return None
         step = torch.sqrt(self.max_kl / quadratic) * s
         x0 = get_flat_params(params)
+        last: list[Ended] = []
 
         def evaluate(x: Tensor) -> tuple[float, bool]:
             set_flat_params(params, x)
+            with torch.set_grad_enabled(keep_graph):
+                pair = self._forward(td) if keep_graph else (None, self._dist(td))
+            last[:] = [pair]
             with torch.no_grad():
-                value, new = surrogate()
-                kl = sum(kl.mean() for kl in head_kls(start, new).values())
-                return value.item(), bool(kl <= self.max_kl)
+                kl = sum(kl.mean() for kl in head_kls(start, pair[1]).values())
+                return surrogate(pair[1]).item(), bool(kl <= self.max_kl)
 
         expected = (g @ step).item()
         result = backtracking_line_search(
             evaluate, x0, step, expected, f0=f0, max_backtracks=self.backtrack_iters,
             coeff=self.backtrack_coeff, accept_ratio=self.accept_ratio,
         )  # fmt: skip
-        set_flat_params(params, result.params)
-        return result, expected
+        if not result.accepted:  # restore; an accepted step is where the last evaluation left
+            set_flat_params(params, result.params)  # the parameters (and its graph valid)
+        return result, expected, (last[0] if result.accepted else (None, start))
 
-    def _fisher_batch(
-        self, td: TensorDictBase, current: D.Distribution | None
-    ) -> tuple[TensorDictBase, D.Distribution]:
-        """The batch the Fisher is estimated on (a random ``fisher_fraction`` of ``td``) and the
-        policy at the current parameters on it, the reference of the KL whose Hessian is the
-        Fisher. ``current`` is that policy on ``td`` when the caller has it."""
-        if self.fisher_fraction < 1.0:
-            n = td.numel()
-            keep = max(1, round(n * self.fisher_fraction))
-            td, current = td.reshape(-1)[torch.randperm(n, device=td.device)[:keep]], None
-        if current is None:
-            with torch.no_grad():
-                current = self._dist(td)
-        return td, current
-
-    def _full_step(
-        self, td: TensorDictBase, old: D.Distribution, params: list[Tensor], g: Tensor
-    ) -> Tensor | None:
+    def _full_step(self, td: TensorDictBase, old: D.Distribution, g: Tensor) -> Tensor | None:
         """``beta s`` with ``s = (F + damping I)^-1 g`` by CG and ``beta`` such that the quadratic
         KL ``1/2 beta^2 s^T (F + damping I) s`` is ``max_kl``; with ``per_head``, the largest of
         the heads' quadratic KLs (each ``F_h + damping I``, ``F = sum_h F_h``) is ``max_kl``.
         None when the curvature is not positive and finite."""
-        td, old = self._fisher_batch(td, old)
-        kls = {k: v.mean() for k, v in head_kls(old, self._dist(td)).items()}
-        fvp = fisher_vector_product(lambda: sum(kls.values()), params, self.damping)
-        s = conjugate_gradient(fvp, g, self.cg_iters)
+        fvp = self._fisher(td, old)
+        s, quadratic = conjugate_gradient(fvp, g, self.cg_iters)
         if self.kl_constraint == "joint":
-            quadratic = 0.5 * s @ fvp(s)
+            quadratic = 0.5 * quadratic
         else:
-            quadratic = max(
-                0.5 * s @ fisher_vector_product(lambda kl=kl: kl, params, self.damping)(s)
-                for kl in kls.values()
-            )
+            quadratic = 0.5 * max(fvp.quadratics(s).values())
         if not (quadratic > 0 and quadratic.isfinite()):
             return None
         return torch.sqrt(self.max_kl / quadratic) * s
@@ -455,11 +506,9 @@ class TRPOLoss(LossModule):
 
     @torch.no_grad()
     def _report(
-        self, td: TensorDictBase, old: D.Distribution, x0: Tensor, x: Tensor, f0: float,
+        self, old: D.Distribution, new: D.Distribution, x0: Tensor, x: Tensor, f0: float,
         f: float, expected: float, backtracks: int, accepted: bool,
-        new: D.Distribution | None = None,
     ) -> TensorDictBase:  # fmt: skip
-        new = self._dist(td) if new is None else new
         kls = {k: v.mean() for k, v in head_kls(old, new).items()}
         entropies = {k: v.mean() for k, v in head_entropies(new).items()}
         out = {

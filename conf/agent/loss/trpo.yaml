@@ -11,4 +11,5 @@ critic_lr: 1.0e-3            # Adam learning rate of the critic
 critic_epochs: 3             # passes over the batch per iteration
 minibatch_size: 64           # J, critic minibatch
 normalize_advantage: true    # standardise GAE advantages over the batch
-fisher_fraction: 0.2         # share of the batch for Fisher-vector products (rllab's subsample_factor)
+fisher_fraction: 0.1         # share of the batch for Fisher-vector products (rllab's subsample_factor)
+fvp: gauss_newton            # exact Fisher-vector products: gauss_newton (J^T H J v) | double_backprop
