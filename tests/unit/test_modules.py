@@ -221,6 +221,7 @@ def test_sensor_scorer_is_shared_by_the_sensors():
         scorer.score.weight.normal_()
         torch.testing.assert_close(scorer(permuted), scorer(obs)[:, perm])
         assert scorer(obs).std() > 0
+        torch.testing.assert_close(scorer(obs), scorer.reference(obs))  # the split first layer
 
 
 def test_per_sensor_schedule_head_adds_the_scores_to_the_linear_logits():

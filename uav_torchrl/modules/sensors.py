@@ -12,6 +12,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import torch
+import torch.nn.functional as F
 from torch import Tensor, nn
 
 from uav_torchrl.envs.dynamics import observation_layout
@@ -51,7 +52,22 @@ class SensorScorer(nn.Module):
         self.score = small_linear(list(cells)[-1], 1)
 
     def forward(self, observation: Tensor) -> Tensor:
+        """The MLP of ``[sensor's features, shared features]`` per sensor; its first layer is
+        applied to the two parts apart (the shared part once per state, not once per sensor):
+        the same function and parameters, with about half the first layer's arithmetic."""
         sensors = observation[..., self.sensor_index]  # [*B, N, 7]
+        shared = observation[..., self.shared_index]  # [*B, 8]
+        first, k = self.trunk[0], self.sensor_index.shape[-1]
+        hidden = F.linear(sensors, first.weight[:, :k]) + F.linear(
+            shared, first.weight[:, k:], first.bias
+        ).unsqueeze(-2)  # fmt: skip
+        for layer in list(self.trunk)[1:]:
+            hidden = layer(hidden)
+        return self.score(hidden).squeeze(-1)
+
+    def reference(self, observation: Tensor) -> Tensor:
+        """:meth:`forward` with the concatenated input, as the MLP is defined (for tests)."""
+        sensors = observation[..., self.sensor_index]
         shared = observation[..., self.shared_index].unsqueeze(-2).expand(
             *sensors.shape[:-1], -1
         )  # fmt: skip
