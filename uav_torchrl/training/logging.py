@@ -73,25 +73,31 @@ class MetricsLogger:
         self.path = run_dir / "metrics.csv"
         self.backend = backend
         self.rows: list[dict[str, Any]] = list(rows or [])
+        self._columns: dict[str, None] = {}
+        for row in self.rows:
+            self._columns.update(dict.fromkeys(row))
+        self._stale = True  # the file may hold rows past ``rows`` (a resumed run): rewrite it
 
     def log(self, frames: int, iteration: int, metrics: dict[str, float]) -> None:
         row = {"frames": frames, "iteration": iteration, **metrics}
         self.rows.append(row)
-        self._write()
+        if self._stale or not self._columns.keys() >= row.keys():
+            self._columns.update(dict.fromkeys(row))
+            self._rewrite()  # a new column (e.g. the first evaluation): a new header
+        else:  # appending keeps a row O(1): rewriting every row each time was O(n^2)
+            with self.path.open("a", newline="") as f:
+                csv.DictWriter(f, fieldnames=list(self._columns)).writerow(row)
         if self.backend is not None:
-            for name, value in metrics.items():
-                self.backend.log_scalar(name, float(value), step=frames)
+            self.backend.log_metrics({k: float(v) for k, v in metrics.items()}, step=frames)
 
-    def _write(self) -> None:
-        columns: dict[str, None] = {}
-        for row in self.rows:
-            columns.update(dict.fromkeys(row))
+    def _rewrite(self) -> None:
         tmp = self.path.with_suffix(".csv.tmp")
         with tmp.open("w", newline="") as f:
-            writer = csv.DictWriter(f, fieldnames=list(columns))
+            writer = csv.DictWriter(f, fieldnames=list(self._columns))
             writer.writeheader()
             writer.writerows(self.rows)
         os.replace(tmp, self.path)
+        self._stale = False
 
     def close(self) -> None:
         experiment = getattr(self.backend, "experiment", None)
@@ -107,6 +113,8 @@ def read_rows(path: Path, up_to_iteration: int) -> list[dict[str, Any]]:
     with path.open(newline="") as f:
         rows = []
         for raw in csv.DictReader(f):
+            if None in raw.values():  # a row cut short (the run was killed while writing it)
+                continue
             row: dict[str, Any] = {k: float(v) for k, v in raw.items() if v != ""}
             row["frames"], row["iteration"] = int(row["frames"]), int(row["iteration"])
             if row["iteration"] <= up_to_iteration:
