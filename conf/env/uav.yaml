@@ -2,7 +2,7 @@
 # Every key but kernel is a UAVEnvConfig field; tests check these values equal the dataclass defaults.
 _target_: uav_torchrl.envs.make_uav_env
 _convert_: all
-kernel: torch                # slot implementation: torch (any device) | cpp (CPU, fused; built on first use)
+kernel: auto                 # slot implementation: auto (cpp on the CPU, else torch) | torch (any device) | cpp (CPU, fused; built on first use)
 n_sensors: 20                # N, sensor nodes in the default task
 max_sensors: null            # N_max, padded width (null = n_sensors)
 area_size: 200.0             # L, side of the square area (m)

@@ -3,6 +3,7 @@ total_frames: 4000
 frames_per_batch: 1000
 num_envs: 10
 stagger: false
+compile_policy: false
 eval_interval: 2
 eval_episodes: 4
 checkpoint_interval: 1

@@ -22,7 +22,7 @@ def composed(*overrides):
 def test_env_yaml_values_equal_the_dataclass_defaults():
     env = dict(composed().env)
     env.pop("_target_"), env.pop("_convert_")
-    assert env.pop("kernel") == "torch"
+    assert env.pop("kernel") == "auto"
     assert UAVEnvConfig.from_dict(env) == UAVEnvConfig()
     assert set(env) == set(UAVEnvConfig().to_dict())
 

@@ -33,7 +33,7 @@ def composed(*overrides):
         ["agent/loss=trpo"], ["agent/loss=ppo"], ["agent.actor.discrete_head=joint"],
         ["agent.actor.continuous=normal"], ["agent.loss.kl_constraint=joint"],
         ["agent.actor.schedule_head=linear"], ["agent.actor.schedule_head=per_sensor"],
-        ["agent.loss.kl_constraint=per_head"],
+        ["agent.loss.kl_constraint=per_head"], ["agent.loss.fvp=double_backprop"],
         ["env=gym"], ["env=gym", "env.id=Pendulum-v1"], ["trainer=paper"], ["trainer=default"],
         ["logger=csv"], ["logger=wandb"],
     ],
@@ -83,6 +83,28 @@ def test_resume_gives_the_metrics_of_an_uninterrupted_run(tmp_path):
     b = torch.load(tmp_path / "part" / "checkpoints" / "last.pt", weights_only=True)
     for key, value in a["agent"]["modules"].items():
         torch.testing.assert_close(b["agent"]["modules"][key], value, rtol=0, atol=0)
+
+
+def test_resume_mid_episode_with_stagger_gives_the_metrics_of_an_uninterrupted_run(tmp_path):
+    # 20 envs x 50 slots: every batch holds half of each episode, and stagger resets half of
+    # the envs after the first iteration, so the checkpoint at 2000 frames is mid-episode
+    mid = ["trainer.num_envs=20", "trainer.stagger=true"]
+    run(tmp_path, *mid, name="full").run()
+    run(tmp_path, *mid, "trainer.total_frames=2000", name="part").run()
+    saved = torch.load(tmp_path / "part" / "checkpoints" / "last.pt", weights_only=True)
+    assert (saved["env_state"]["t"] % 100 != 0).any()  # in flight
+    Experiment(composed(*SMALL, *mid, f"resume={tmp_path / 'part'}"), tmp_path / "x").run()
+
+    def rows(name):
+        return [{k: v for k, v in r.items() if not k.startswith("time/")}
+                for r in read_rows(tmp_path / name / "metrics.csv", 10**9)]  # fmt: skip
+
+    assert [r["train/episodes"] for r in rows("full")] == [0.0, 10.0, 10.0, 10.0]
+    assert rows("part") == rows("full")
+    bad = dict(saved, env_state={**saved["env_state"], "t": saved["env_state"]["t"][:3]})
+    torch.save(bad, tmp_path / "part" / "checkpoints" / "last.pt")
+    with pytest.raises(CheckpointError, match=r"in-flight episodes do not fit: env state 't'"):
+        Experiment(composed(*SMALL, *mid, f"resume={tmp_path / 'part'}"), tmp_path / "y")
 
 
 def test_corrupt_and_mismatched_checkpoints_are_clear_errors(tmp_path):
@@ -197,3 +219,39 @@ def test_resume_reads_keys_a_checkpoint_predates_with_their_old_values(tmp_path)
     assert config_mismatch(old, now, RESUMABLE, ABSENT) == []
     with pytest.raises(ValueError, match=r"trainer.stagger=1 must be true or false"):
         run(tmp_path, "trainer.stagger=1")
+    with pytest.raises(ValueError, match=r"trainer.compile_policy='yes' must be true or false"):
+        run(tmp_path, "trainer.compile_policy=yes")
+
+
+@pytest.mark.filterwarnings("ignore::DeprecationWarning")  # raised inside torch.compile's tracing
+def test_compiled_policy_collects_and_trains(tmp_path):
+    experiment = run(tmp_path, "trainer.compile_policy=true", "trainer.total_frames=2000")
+    assert experiment.collector.compiled_policy
+    report = experiment.run()
+    rows = read_rows(tmp_path / "run" / "metrics.csv", 10**9)
+    assert [r["frames"] for r in rows] == [1000, 2000]
+    assert all(torch.isfinite(torch.tensor(r["loss/kl"])) for r in rows)
+    assert report["metrics"]["cost"]["n"] == 4
+
+
+def test_metrics_csv_appends_rows_and_rewrites_for_a_new_column(tmp_path):
+    from uav_torchrl.training.logging import MetricsLogger
+
+    logger = MetricsLogger(tmp_path, backend=None)
+    logger.log(10, 1, {"a": 1.0})
+    logger.log(20, 2, {"a": 2.0})
+    logger.log(30, 3, {"a": 3.0, "b": 4.0})  # new column: header rewritten
+    logger.log(40, 4, {"a": 5.0})
+    lines = (tmp_path / "metrics.csv").read_text().splitlines()
+    assert lines == ["frames,iteration,a,b", "10,1,1.0,", "20,2,2.0,", "30,3,3.0,4.0", "40,4,5.0,"]
+    with (tmp_path / "metrics.csv").open("a") as f:
+        f.write("50,5,6.")  # killed in the middle of a row
+    rows = read_rows(tmp_path / "metrics.csv", 10**9)
+    assert [r["iteration"] for r in rows] == [1, 2, 3, 4] and rows[2]["b"] == 4.0
+    resumed = MetricsLogger(tmp_path, backend=None, rows=rows[:2])  # a checkpoint at 2
+    resumed.log(30, 3, {"a": 7.0})
+    assert (tmp_path / "metrics.csv").read_text().splitlines()[1:] == [
+        "10,1,1.0",
+        "20,2,2.0",
+        "30,3,7.0",
+    ]

@@ -50,5 +50,11 @@ def test_cpp_kernel_matches_with_padded_heterogeneous_tasks():
 def test_cpp_kernel_rejects_other_devices_and_unknown_kernels():
     with pytest.raises(ValueError, match="kernel='cpp' runs on the CPU only"):
         UAVDataCollectionEnv(batch_size=[1], kernel="cpp", device="meta")
-    with pytest.raises(ValueError, match="kernel='fast' is not allowed: use 'torch' or 'cpp'"):
+    with pytest.raises(ValueError, match="kernel='fast' is not allowed: use 'torch', 'cpp' or"):
         UAVDataCollectionEnv(batch_size=[1], kernel="fast")
+
+
+def test_auto_kernel_is_cpp_on_the_cpu_and_torch_elsewhere():
+    assert UAVDataCollectionEnv(batch_size=[1], kernel="auto").kernel == "cpp"
+    if torch.cuda.is_available():
+        assert UAVDataCollectionEnv(batch_size=[1], kernel="auto", device="cuda").kernel == "torch"

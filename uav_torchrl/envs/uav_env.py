@@ -40,8 +40,9 @@ class UAVDataCollectionEnv(EnvBase):
         device: where state and computation live (CPU or CUDA).
         kernel: ``"torch"`` (tensor ops, any device) or ``"cpp"`` (CPU only: the slot fused into
             one C++ loop, several times faster at large ``B``; built on first use, about a
-            minute, then cached by PyTorch). The two round a few floats differently, so a seed
-            reproduces a rollout within one kernel.
+            minute, then cached by PyTorch), or ``"auto"``: ``cpp`` on the CPU, else ``torch``.
+            The two round a few floats differently, so a seed reproduces a rollout within one
+            kernel.
 
     Keys: the action is ``("action", "move")`` float ``[B, 2]`` (speed, turn), ``("action",
     "schedule")`` int64 ``[B]`` in ``{0..N_max}`` and ``("action", "offload")`` int64 ``[B]`` in
@@ -58,14 +59,16 @@ class UAVDataCollectionEnv(EnvBase):
         batch_size: Sequence[int] | int = (1,),
         seed: int | None = None,
         device: torch.device | str | None = None,
-        kernel: Literal["torch", "cpp"] = "torch",
+        kernel: Literal["torch", "cpp", "auto"] = "torch",
     ) -> None:
         batch_size = torch.Size([batch_size] if isinstance(batch_size, int) else batch_size)
         if len(batch_size) != 1 or batch_size[0] < 1:
             raise ValueError(f"batch_size={list(batch_size)} must be [B] with B >= 1")
         super().__init__(device=device or "cpu", batch_size=batch_size)
-        if kernel not in ("torch", "cpp"):
-            raise ValueError(f"kernel={kernel!r} is not allowed: use 'torch' or 'cpp'")
+        if kernel not in ("torch", "cpp", "auto"):
+            raise ValueError(f"kernel={kernel!r} is not allowed: use 'torch', 'cpp' or 'auto'")
+        if kernel == "auto":
+            kernel = "cpp" if self.device.type == "cpu" else "torch"
         if kernel == "cpp" and self.device.type != "cpu":
             raise ValueError(f"kernel='cpp' runs on the CPU only, not on device {self.device}")
         self.kernel = kernel
@@ -298,6 +301,30 @@ class UAVDataCollectionEnv(EnvBase):
         # public constructor (about 10x the cost of a step's arithmetic at small B) are skipped.
         return TensorDict._new_unsafe(entries, batch_size=self.batch_size, device=self.device)
 
+    def get_state(self) -> dict[str, Tensor]:
+        """A copy of the batch's in-flight state (every slot variable of every env), so that a
+        checkpoint taken mid-episode resumes it (:meth:`set_state`)."""
+        if self._state is None:
+            raise RuntimeError("the env has no state before its first reset")
+        return {k: v.clone() for k, v in self._state.items()}
+
+    def set_state(self, state: dict[str, Tensor]) -> None:
+        """Restores :meth:`get_state`'s value; a state of another env (other keys, shapes or
+        dtypes) is a ``ValueError`` naming the entry."""
+        if self._state is None:
+            self.reset()
+        if set(state) != set(self._state):
+            raise ValueError(
+                f"env state keys {sorted(state)} do not match this env's {sorted(self._state)}"
+            )
+        for k, v in self._state.items():
+            if state[k].shape != v.shape or state[k].dtype != v.dtype:
+                raise ValueError(
+                    f"env state {k!r}: {tuple(state[k].shape)} {state[k].dtype} does not fit "
+                    f"this env's {tuple(v.shape)} {v.dtype}"
+                )
+        self._state = {k: v.to(self.device).clone() for k, v in state.items()}
+
     def get_rng_state(self) -> Tensor:
         """The state of the env's generator (for checkpoints)."""
         return self._generator.get_state()
@@ -314,7 +341,7 @@ def make_uav_env(
     batch_size: Sequence[int] | int = 1,
     seed: int | None = None,
     device: torch.device | str | None = None,
-    kernel: Literal["torch", "cpp"] = "torch",
+    kernel: Literal["torch", "cpp", "auto"] = "torch",
     **config: object,
 ) -> UAVDataCollectionEnv:
     """Builds the env from :class:`UAVEnvConfig` keyword values (the ``env=uav`` config group)."""

@@ -17,7 +17,7 @@ from typing import Any
 import torch
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
-from tensordict import TensorDictBase
+from tensordict import TensorDict, TensorDictBase
 from torch import Tensor
 from torchrl.collectors import Collector
 from torchrl.envs import RewardSum, TransformedEnv
@@ -48,6 +48,8 @@ RESUMABLE = (
     "trainer.checkpoint_interval",
     "trainer.eval_episodes",
     "env.kernel",  # the same slot (floats may round differently)
+    "trainer.compile_policy",  # the same policy (compiled sampling draws other random numbers)
+    "agent.loss.fvp",  # the same Fisher-vector products
 )
 # The values of config keys added after a checkpoint was written, for resuming it.
 ABSENT = {
@@ -89,10 +91,12 @@ class Experiment:
             self._restore_progress(checkpoint)
         self._make_collector()
         self._make_logger(checkpoint)
+        self._start_iteration = 0  # the iteration count when the envs last started afresh
         if checkpoint is not None:  # last: building the collector may draw random numbers
             set_rng_state(checkpoint["rng"])
             if "env_rng" in checkpoint and isinstance(self.env, UAVDataCollectionEnv):
                 self.env.set_rng_state(checkpoint["env_rng"])
+            self._restore_episodes(checkpoint)
 
     def _validate(self) -> dict[str, Any] | None:
         t = self.cfg.trainer
@@ -105,8 +109,9 @@ class Experiment:
                 f"trainer.frames_per_batch={t.frames_per_batch} must be a multiple of "
                 f"trainer.num_envs={t.num_envs}"
             )
-        if not isinstance(t.get("stagger", False), bool):
-            raise ValueError(f"trainer.stagger={t.stagger!r} must be true or false")
+        for name in ("stagger", "compile_policy"):
+            if not isinstance(t.get(name, False), bool):
+                raise ValueError(f"trainer.{name}={t[name]!r} must be true or false")
         if not self.cfg.get("resume"):
             return None
         checkpoint = load_checkpoint(self.ckpt_path)
@@ -156,6 +161,7 @@ class Experiment:
             env, self.agent.policy, frames_per_batch=t.frames_per_batch,
             total_frames=batches * t.frames_per_batch, device=self.cfg.device,
             auto_register_policy_transforms=False,
+            compile_policy=True if t.get("compile_policy", False) else None,
         )  # fmt: skip
 
     def _make_logger(self, checkpoint: dict[str, Any] | None) -> None:
@@ -179,6 +185,29 @@ class Experiment:
         except (RuntimeError, KeyError, ValueError) as err:
             raise CheckpointError(f"{self.ckpt_path} does not fit this agent: {err}") from err
 
+    def _restore_episodes(self, checkpoint: dict[str, Any]) -> None:
+        """Puts the in-flight episodes of a checkpoint back: the UAV env's state and the
+        collector's next input (observation, running returns, step counts), so that a run
+        resumed mid-episode collects what the uninterrupted run would have. Checkpoints
+        without them (gymnasium envs, older runs) restart the envs, and the stagger with them."""
+        carrier = checkpoint.get("carrier")
+        if carrier is None or "env_state" not in checkpoint:
+            self._start_iteration = self.iteration
+            return
+        try:
+            self.env.set_state(checkpoint["env_state"])
+            current = self.collector._carrier
+            saved = TensorDict.from_dict(carrier, batch_size=current.batch_size)
+            keys = list(current.keys(True, True))  # what the next step reads (the rest is
+            missing = [str(k) for k in keys if k not in saved.keys(True, True)]  # rewritten)
+            if missing:
+                raise ValueError(f"the checkpoint's collector input lacks {missing}")
+            current.update(saved.select(*keys).to(current.device))
+        except (ValueError, RuntimeError) as err:
+            raise CheckpointError(
+                f"{self.ckpt_path}: the in-flight episodes do not fit: {err}"
+            ) from err
+
     def _plain_config(self) -> dict[str, Any]:
         return OmegaConf.to_container(self.cfg, resolve=True)  # type: ignore[return-value]
 
@@ -190,13 +219,14 @@ class Experiment:
         bar = tqdm(total=t.total_frames, initial=self.frames, disable=not t.get("progress", True),
                    unit="frames", dynamic_ncols=True)  # fmt: skip
         start = time.perf_counter()
-        stagger = self._stagger  # (re)applied after every (re)start
+        stagger = self._stagger  # from the envs' (re)start
         with self._stop_signals():
-            for step, batch in enumerate(self.collector if self.frames < t.total_frames else ()):
+            for batch in self.collector if self.frames < t.total_frames else ():
                 self.iteration += 1
                 self.frames += batch.numel()
-                if step < len(stagger):
-                    self.collector.reset(index=stagger[step])
+                since_start = self.iteration - 1 - self._start_iteration
+                if since_start < len(stagger):
+                    self.collector.reset(index=stagger[since_start])
                 metrics = {**self._train_metrics(batch), **self.agent.update(batch)}
                 if self.iteration % t.eval_interval == 0:
                     metrics.update(self._evaluate(prefix="eval/"))
@@ -216,8 +246,8 @@ class Experiment:
                 if self._stop or self.frames >= t.total_frames:
                     break
         bar.close()
-        self.collector.shutdown()
         self._checkpoint()
+        self.collector.shutdown()
         report = self._final_report()
         self.logger.close()
         return report
@@ -266,6 +296,8 @@ class Experiment:
         }  # fmt: skip
         if isinstance(self.env, UAVDataCollectionEnv):
             payload["env_rng"] = self.env.get_rng_state()
+            payload["env_state"] = self.env.get_state()  # the in-flight episodes
+            payload["carrier"] = self.collector._carrier.to_dict()
         save_checkpoint(self.ckpt_path, payload)
 
     @contextmanager
