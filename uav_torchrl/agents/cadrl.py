@@ -49,7 +49,7 @@ class TRPOUpdate:
     def __init__(
         self, actor: nn.Module, critic: nn.Module, *, gamma: float = 0.99, lmbda: float = 0.95,
         max_kl: float = 0.01, damping: float = 0.1, cg_iters: int = 10, backtrack_iters: int = 10,
-        backtrack_coeff: float = 0.8, kl_constraint: str = "joint", fisher_fraction: float = 1.0,
+        backtrack_coeff: float = 0.5, kl_constraint: str = "joint", fisher_fraction: float = 1.0,
         fvp: str = "gauss_newton", critic_lr: float = 1e-3,
         critic_epochs: int = 5, minibatch_size: int = 64, normalize_advantage: bool = True,
     ) -> None:  # fmt: skip

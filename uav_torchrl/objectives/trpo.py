@@ -132,7 +132,7 @@ class TRPOLoss(LossModule):
         damping: float = 0.1,
         cg_iters: int = 10,
         backtrack_iters: int = 10,
-        backtrack_coeff: float = 0.8,
+        backtrack_coeff: float = 0.5,
         accept_ratio: float = 0.1,
         fisher_fraction: float = 1.0,
         kl_constraint: KLConstraint = "joint",

@@ -5,7 +5,7 @@ max_kl: 0.01                 # epsilon, KL trust region
 damping: 0.1                 # Fisher damping in conjugate gradient
 cg_iters: 10                 # conjugate-gradient iterations
 backtrack_iters: 10          # line-search steps
-backtrack_coeff: 0.8         # step shrink per line-search step
+backtrack_coeff: 0.5          # step shrink per line-search try (the TRPO paper's code; 0.8 took about 6 tries an update late in training)
 kl_constraint: separate     # separate (paper Alg. 1: one TRPO step per head) | per_head (one step, each head within max_kl) | joint
 critic_lr: 1.0e-3            # Adam learning rate of the critic
 critic_epochs: 3             # passes over the batch per iteration
