@@ -10,8 +10,9 @@ from uav_torchrl.training.experiment import Experiment
 
 
 @pytest.mark.slow
+@pytest.mark.filterwarnings("ignore::DeprecationWarning")  # raised inside torch.compile's tracing
 def test_cadrl_default_budget_beats_the_aoi_heuristic_and_random(tmp_path):
-    # the make-train budget (300k frames, about 4.5 minutes here) with the per-sensor schedule
+    # the make-train budget (300k frames, about 2.5 minutes here) with the per-sensor schedule
     # head; the deterministic policy is worse than random until about 130k frames
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
         cfg = compose("config", overrides=["logger=none", "trainer.progress=false"])
