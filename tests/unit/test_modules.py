@@ -221,7 +221,10 @@ def test_sensor_scorer_is_shared_by_the_sensors():
         scorer.score.weight.normal_()
         torch.testing.assert_close(scorer(permuted), scorer(obs)[:, perm])
         assert scorer(obs).std() > 0
-        torch.testing.assert_close(scorer(obs), scorer.reference(obs))  # the split first layer
+        sensors = obs[..., scorer.sensor_index]  # the MLP on the concatenated input
+        shared = obs[..., scorer.shared_index].unsqueeze(-2).expand(*sensors.shape[:-1], -1)
+        concatenated = scorer.score(scorer.trunk(torch.cat([sensors, shared], -1))).squeeze(-1)
+        torch.testing.assert_close(scorer(obs), concatenated)  # the split first layer
 
 
 def test_per_sensor_schedule_head_adds_the_scores_to_the_linear_logits():

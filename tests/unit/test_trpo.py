@@ -71,19 +71,22 @@ def mean_kl(old, actor, td) -> torch.Tensor:
     return sum(head_kls(old, new).values()).mean()
 
 
-def kl_hessian(actor, td) -> torch.Tensor:
-    """The explicit Fisher: Hessian of the mean KL(old || theta) at theta = theta_old."""
+def kl_hessian(actor, td, head: str | None = None) -> torch.Tensor:
+    """The explicit Fisher: Hessian of the mean KL(old || theta) at theta = theta_old, of the
+    whole policy or of one head."""
     named = [(n, p) for n, p in actor.named_parameters() if p.requires_grad]
     sizes = [p.numel() for _, p in named]
+    inputs = td.select("observation", "schedule_mask")
     with torch.no_grad():
-        old = actor.get_dist(td.select("observation", "schedule_mask"))
+        old = actor.get_dist(inputs)
 
     def kl_at(theta: torch.Tensor) -> torch.Tensor:
         values = TensorDict.from_module(actor).clone()
         for (name, p), chunk in zip(named, theta.split(sizes), strict=True):
             values.set(tuple(name.split(".")), chunk.view_as(p))
         with values.to_module(actor):
-            return mean_kl(old, actor, td)
+            kls = head_kls(old, actor.get_dist(inputs))
+            return (sum(kls.values()) if head is None else kls[head]).mean()
 
     return torch.autograd.functional.hessian(kl_at, get_flat_params(params_of(actor)))
 
@@ -123,24 +126,9 @@ def test_fisher_vector_product_is_the_explicit_fisher(discrete_head):
 
 def head_kl_hessians(actor, td) -> dict[str, torch.Tensor]:
     """The explicit Hessian of each head's mean KL at theta = theta_old."""
-    named = [(n, p) for n, p in actor.named_parameters() if p.requires_grad]
-    sizes = [p.numel() for _, p in named]
-    inputs = td.select("observation", "schedule_mask")
     with torch.no_grad():
-        old = actor.get_dist(inputs)
-
-    def kl_at(theta: torch.Tensor, head: str) -> torch.Tensor:
-        values = TensorDict.from_module(actor).clone()
-        for (name, p), chunk in zip(named, theta.split(sizes), strict=True):
-            values.set(tuple(name.split(".")), chunk.view_as(p))
-        with values.to_module(actor):
-            return head_kls(old, actor.get_dist(inputs))[head].mean()
-
-    theta = get_flat_params(params_of(actor))
-    return {
-        head: torch.autograd.functional.hessian(lambda x, head=head: kl_at(x, head), theta)
-        for head in head_kls(old, old)
-    }
+        old = actor.get_dist(td.select("observation", "schedule_mask"))
+    return {head: kl_hessian(actor, td, head) for head in head_kls(old, old)}
 
 
 @pytest.mark.parametrize("discrete_head", ["factorized", "joint"])

@@ -64,11 +64,3 @@ class SensorScorer(nn.Module):
         for layer in list(self.trunk)[1:]:
             hidden = layer(hidden)
         return self.score(hidden).squeeze(-1)
-
-    def reference(self, observation: Tensor) -> Tensor:
-        """:meth:`forward` with the concatenated input, as the MLP is defined (for tests)."""
-        sensors = observation[..., self.sensor_index]
-        shared = observation[..., self.shared_index].unsqueeze(-2).expand(
-            *sensors.shape[:-1], -1
-        )  # fmt: skip
-        return self.score(self.trunk(torch.cat([sensors, shared], -1))).squeeze(-1)

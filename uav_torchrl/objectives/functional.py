@@ -65,7 +65,7 @@ def fisher_vector_product(
 class HessianFisher:
     """The interface of :class:`GaussNewtonFisher` by double backpropagation
     (:func:`fisher_vector_product`): ``kl_terms()`` gives the mean KL terms from the current
-    policy at the current parameters (one graph per call)."""
+    policy at the current parameters; its one forward pass serves every product."""
 
     def __init__(
         self,
@@ -73,21 +73,18 @@ class HessianFisher:
         params: Sequence[Tensor],
         damping: float,
     ) -> None:
-        self._terms, self.params, self.damping = kl_terms, list(params), damping
-        self._fvp = fisher_vector_product(lambda: sum(kl_terms().values()), self.params, damping)
+        self._terms, self.params, self.damping = kl_terms(), list(params), damping
+        self._fvp = fisher_vector_product(lambda: sum(self._terms.values()), self.params, damping)
 
     def __call__(self, v: Tensor) -> Tensor:
         return self._fvp(v)
 
     def quadratics(self, v: Tensor) -> dict[str, Tensor]:
-        """``v^T (F_k + damping I) v`` for each KL term ``k``, one graph each."""
-        out = {}
-        for name in self._terms():
-            fvp = fisher_vector_product(
-                lambda name=name: self._terms()[name], self.params, self.damping
-            )
-            out[name] = v @ fvp(v)
-        return out
+        """``v^T (F_k + damping I) v`` for each KL term ``k``, one double backward each."""
+        return {
+            name: v @ fisher_vector_product(lambda kl=kl: kl, self.params, self.damping)(v)
+            for name, kl in self._terms.items()
+        }
 
 
 class GaussNewtonFisher:
