@@ -11,7 +11,7 @@ from tensordict import TensorDict
 from uav_torchrl.envs import UAVDataCollectionEnv, UAVEnvConfig
 from uav_torchrl.envs import keys as K
 
-CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
+CONF_DIR = Path(__file__).resolve().parents[1] / "uav_torchrl" / "conf"
 
 # A channel that never fails: an SNR threshold of -100 dB and (for the DC link) ample power.
 RELIABLE = {"snr_threshold_db": -100.0, "tx_power": 100.0}

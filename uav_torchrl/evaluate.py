@@ -1,5 +1,5 @@
 """Evaluate a policy on a batched env: ``python -m uav_torchrl.evaluate policy=greedy`` or a
-trained agent with ``checkpoint=RUN_DIR/checkpoints/last.pt``.
+trained agent with ``checkpoint=RUN_DIR`` (or its ``checkpoints/last.pt``).
 
 Prints a table and writes ``eval.json`` (``{"policy", "episodes", "metrics", "env"}``) to
 ``eval.output`` or the run dir. With a checkpoint the env is the one the agent was trained on,
@@ -9,6 +9,7 @@ changed by any ``env.<field>=...`` given on the command line.
 from __future__ import annotations
 
 import json
+import logging
 from pathlib import Path
 
 import hydra
@@ -17,9 +18,14 @@ from hydra.core.hydra_config import HydraConfig
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
-from uav_torchrl.training.checkpoint import CheckpointError, load_checkpoint
+from uav_torchrl.cli import entry_point
+from uav_torchrl.errors import config_scope
+from uav_torchrl.training.checkpoint import CheckpointError, config_mismatch, load_checkpoint
 from uav_torchrl.training.evaluation import evaluate_policy, evaluation_report, format_table
+from uav_torchrl.training.resume import checkpoint_path
 from uav_torchrl.utils import tune_allocator
+
+log = logging.getLogger("uav_torchrl.evaluate")
 
 
 def build_policy(cfg: DictConfig, env_overrides: list[str]):
@@ -27,20 +33,28 @@ def build_policy(cfg: DictConfig, env_overrides: list[str]):
     ``cfg.checkpoint`` on its training env with ``env_overrides`` (``env.key=value``) applied."""
     num_envs = min(cfg.eval.episodes, cfg.eval.num_envs)
     if not cfg.get("checkpoint"):
-        env = instantiate(cfg.env, batch_size=[num_envs], seed=cfg.seed, device=cfg.device)
+        with config_scope("env"):
+            env = instantiate(cfg.env, batch_size=[num_envs], seed=cfg.seed, device=cfg.device)
         return env, instantiate(cfg.policy, env=env), None
-    payload = load_checkpoint(Path(cfg.checkpoint))
+    path = checkpoint_path(Path(cfg.checkpoint))
+    payload = load_checkpoint(path)
     saved = OmegaConf.create(payload["config"])
     env_cfg = OmegaConf.merge(saved.env, OmegaConf.from_dotlist(
         [o.removeprefix("env.") for o in env_overrides if o.startswith("env.")]))  # fmt: skip
-    env = instantiate(env_cfg, batch_size=[num_envs], seed=cfg.seed, device=cfg.device)
+    with config_scope("env"):
+        env = instantiate(env_cfg, batch_size=[num_envs], seed=cfg.seed, device=cfg.device)
     agent = instantiate(saved.agent, env=env, device=cfg.device)
     try:
         agent.load_checkpoint_state(payload["agent"])
     except (RuntimeError, KeyError) as err:
+        changed = config_mismatch({"env": OmegaConf.to_container(saved.env)},
+                                  {"env": OmegaConf.to_container(env_cfg)},
+                                  ignore=("env.kernel",))  # fmt: skip
+        what = "; ".join(changed) or "built for another env"
         raise CheckpointError(
-            f"{cfg.checkpoint} does not fit the agent its config builds on env {dict(env_cfg)}: "
-            f"{err}"
+            f"{path} does not fit this env: the agent was {what} (its networks are sized by "
+            "env.max_sensors, or env.n_sensors when that is null: a checkpoint runs tasks with "
+            "up to that many sensors)"
         ) from err
     return env, agent.policy, payload.get("name", "agent")
 
@@ -58,12 +72,13 @@ def run(cfg: DictConfig, policy_name: str, output_dir: Path,
     path = Path(cfg.eval.output) if cfg.eval.output else output_dir / "eval.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(report, indent=2))
-    print(format_table({name: metrics}))
-    print(f"wrote {path}")
+    log.info("%s", format_table({name: metrics}))
+    log.info("wrote %s", path)
     return report
 
 
-@hydra.main(config_path="../conf", config_name="evaluate", version_base="1.3")
+@hydra.main(config_path="conf", config_name="evaluate", version_base="1.3")
+@entry_point
 def main(cfg: DictConfig) -> None:
     tune_allocator()
     hc = HydraConfig.get()

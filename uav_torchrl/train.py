@@ -1,13 +1,17 @@
 """Train an agent: ``python -m uav_torchrl.train [agent=cadrl] [trainer=smoke] [env=gym ...]``.
 
-The run dir gets ``.hydra/``, ``metrics.csv``, ``checkpoints/last.pt``, ``eval.json`` and, on
-the UAV task, ``baselines.json`` (the AoI heuristic and random on the same evaluation episodes);
-``resume=RUN_DIR`` continues an interrupted run.
+The run dir gets ``.hydra/``, ``train.log``, ``metrics.csv``, ``checkpoints/last.pt``,
+``eval.json`` and, on the UAV task, ``baselines.json`` (the AoI heuristic and random on the same
+evaluation episodes). ``resume=RUN_DIR`` continues an interrupted run with the config it was
+trained with. Exit statuses: :mod:`uav_torchrl.errors` (``--help`` lists them).
 """
 
 from __future__ import annotations
 
 import json
+import logging
+import signal
+import sys
 from pathlib import Path
 
 import hydra
@@ -15,18 +19,31 @@ from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
 from uav_torchrl.agents.heuristics import greedy_policy, random_policy
+from uav_torchrl.cli import entry_point
+from uav_torchrl.errors import EXIT_SIGNAL_BASE
 from uav_torchrl.training.evaluation import evaluate_policy, format_table
 from uav_torchrl.training.experiment import Experiment
+from uav_torchrl.training.resume import resumed_config
 from uav_torchrl.utils import tune_allocator
 
+log = logging.getLogger("uav_torchrl.train")
 
-@hydra.main(config_path="../conf", config_name="config", version_base="1.3")
+
+@hydra.main(config_path="conf", config_name="config", version_base="1.3")
+@entry_point
 def main(cfg: DictConfig) -> None:
     tune_allocator()
     hc = HydraConfig.get()
     name = hc.runtime.choices["agent"]
+    if cfg.get("resume"):
+        cfg, checkpoint = resumed_config(cfg, hc.overrides.task, hc.runtime.choices)
+        name = checkpoint.get("name", name)
+        log.info("resuming %s at iteration %d (%d frames)", cfg.resume, checkpoint["iteration"],
+                 checkpoint["frames"])  # fmt: skip
     experiment = Experiment(cfg, Path(hc.runtime.output_dir), name=name)
     report = experiment.run()
+    if report is None:
+        stopped(experiment)
     rows = {name: report["metrics"]}
     env = experiment.eval_env
     if cfg.compare_baselines and hasattr(env, "tasks"):
@@ -37,8 +54,21 @@ def main(cfg: DictConfig) -> None:
                                                env.max_episode_steps)  # fmt: skip
         (experiment.run_dir / "baselines.json").write_text(json.dumps(baselines, indent=2))
         rows.update(baselines)
-    print(format_table(rows))
-    print(f"run dir: {experiment.run_dir}")
+    log.info("results:\n%s", format_table(rows))
+    log.info("run dir: %s", experiment.run_dir)
+
+
+def stopped(experiment: Experiment) -> None:
+    """Says where a signal stopped the run and how to resume it, and exits with 128 + the
+    signal's number (130 for SIGINT, 143 for SIGTERM)."""
+    signum = experiment.stopped_by or signal.SIGINT
+    total = experiment.cfg.trainer.total_frames
+    log.warning(
+        "stopped by %s at iteration %d (%d of %d frames); checkpoint %s; continue with: "
+        "python -m uav_torchrl.train resume=%s", signal.Signals(signum).name,
+        experiment.iteration, experiment.frames, total, experiment.ckpt_path, experiment.run_dir,
+    )  # fmt: skip
+    sys.exit(EXIT_SIGNAL_BASE + signum)
 
 
 if __name__ == "__main__":

@@ -14,6 +14,7 @@ from hydra import compose, initialize_config_dir
 from hydra.utils import instantiate
 
 from tests.conftest import CONF_DIR
+from uav_torchrl.errors import TrainingDivergedError
 from uav_torchrl.training.checkpoint import CheckpointError
 from uav_torchrl.training.experiment import Experiment
 from uav_torchrl.training.logging import read_rows
@@ -139,28 +140,89 @@ def test_gym_task_trains_and_reports_return(tmp_path):
     assert set(saved["metrics"]) == {"return"} and saved["env"]["id"] == "CartPole-v1"
 
 
-def test_cli_with_wandb_offline_and_sigterm_then_resume(tmp_path):
+def test_cli_with_wandb_offline_and_sigterm_then_resume_from_the_run_dir_alone(tmp_path):
     run_dir = tmp_path / "cli"
     env = {**os.environ, "HOME": str(tmp_path / "home")}  # wandb must not write to ~
     args = [sys.executable, "-m", "uav_torchrl.train", *NETS, "env.n_sensors=5", "logger=wandb",
             "trainer.total_frames=20000", f"hydra.run.dir={run_dir}"]  # fmt: skip
-    proc = subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    proc = subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            cwd=tmp_path)  # fmt: skip
     ckpt = run_dir / "checkpoints" / "last.pt"
     deadline = time.time() + 120
     while not ckpt.exists() and time.time() < deadline:
         time.sleep(0.2)
     proc.send_signal(signal.SIGTERM)
     out = proc.communicate(timeout=120)[0].decode()
-    assert proc.returncode == 0, out
+    assert proc.returncode == 128 + signal.SIGTERM, out
     stopped = torch.load(ckpt, weights_only=True)["frames"]
     assert 0 < stopped < 20000
-    assert (run_dir / ".hydra" / "config.yaml").exists() and (run_dir / "eval.json").exists()
-    assert list((run_dir / "wandb").rglob("*.wandb")), "wandb wrote no offline run"
+    assert f"stopped by SIGTERM at iteration {stopped // 1000} ({stopped} of 20000 frames)" in out
+    assert f"python -m uav_torchrl.train resume={run_dir}" in out
+    assert (run_dir / ".hydra" / "config.yaml").exists() and not (run_dir / "eval.json").exists()
+    assert "stopped by SIGTERM" in (run_dir / "train.log").read_text()
+    assert list((run_dir / "wandb").glob("offline-run-*/*.wandb")), "wandb wrote no offline run"
     assert not (tmp_path / "home" / ".cache" / "wandb").exists()
-    subprocess.run([*args[:-2], "trainer.total_frames=" + str(stopped + 1000),
-                    f"resume={run_dir}", f"hydra.run.dir={tmp_path / 'resumed'}"],
-                   env=env, check=True, capture_output=True)  # fmt: skip
+    before = sorted(p.name for p in tmp_path.iterdir())
+    resumed = subprocess.run(
+        [sys.executable, "-m", "uav_torchrl.train", f"resume={run_dir}",
+         f"trainer.total_frames={stopped + 1000}", "compare_baselines=false"],
+        env=env, capture_output=True, text=True, cwd=tmp_path,
+    )  # fmt: skip
+    assert resumed.returncode == 0, resumed.stderr
     assert torch.load(ckpt, weights_only=True)["frames"] == stopped + 1000
+    assert sorted(p.name for p in tmp_path.iterdir()) == before  # no new run folder
+    assert (
+        f"resuming {run_dir} at iteration {stopped // 1000}" in (run_dir / "train.log").read_text()
+    )
+    assert json.loads((run_dir / "eval.json").read_text())["frames"] == stopped + 1000
+
+
+def test_resume_takes_the_run_config_and_rejects_other_values(tmp_path):
+    from uav_torchrl.training.resume import resumed_config
+
+    run(tmp_path, "trainer.total_frames=1000").run()
+    groups = ["agent", "agent/loss", "env", "trainer", "logger"]
+    overrides = [f"resume={tmp_path / 'run'}", "trainer.total_frames=3000", "logger=csv"]
+    cfg, checkpoint = resumed_config(composed(*overrides), overrides, groups)
+    assert checkpoint["iteration"] == 1
+    assert cfg.trainer.total_frames == 3000 and cfg.logger.backend == "csv"  # may change
+    assert cfg.env.n_sensors == 5 and cfg.trainer.frames_per_batch == 1000  # the run's own
+    assert cfg.agent.actor.trunk_cells == [32, 32]
+    Experiment(cfg, tmp_path / "unused").run()
+    assert not (tmp_path / "unused").exists()
+    assert read_rows(tmp_path / "run" / "metrics.csv", 10**9)[-1]["frames"] == 3000
+    bad = [f"resume={tmp_path / 'run'}", "env.n_sensors=6", "trainer=default"]
+    with pytest.raises(CheckpointError) as err:
+        resumed_config(composed(*bad), bad, groups)
+    message = str(err.value)
+    assert "env.n_sensors=6 (the run was trained with 5)" in message
+    assert "trainer.num_envs=40 (the run was trained with 10)" in message
+    assert "trainer.total_frames" not in message.split(". Only")[0]  # resumable: no conflict
+
+
+def test_a_non_finite_update_stops_training_and_keeps_the_last_good_checkpoint(tmp_path):
+    experiment = run(tmp_path)
+    update = experiment.agent.update
+
+    def poisoned(batch):
+        metrics = update(batch)
+        if experiment.iteration == 3:
+            with torch.no_grad():
+                next(experiment.agent.actor.parameters()).fill_(float("nan"))
+        return metrics
+
+    experiment.agent.update = poisoned
+    expected = (r"non-finite at iteration 3 \(3000 frames\): the agent's parameters.*last good "
+                r"checkpoint.*\(iteration 2\)")  # fmt: skip
+    with pytest.raises(TrainingDivergedError, match=expected):
+        experiment.run()
+    ckpt = torch.load(tmp_path / "run" / "checkpoints" / "last.pt", weights_only=True)
+    assert ckpt["iteration"] == 2
+    assert all(
+        v.isfinite().all() for v in ckpt["agent"]["modules"].values() if v.is_floating_point()
+    )
+    assert [r["iteration"] for r in read_rows(tmp_path / "run" / "metrics.csv", 10**9)] == [1, 2]
+    assert not (tmp_path / "run" / "eval.json").exists()
 
 
 def test_evaluate_cli_runs_a_checkpoint_on_its_env(tmp_path):
@@ -208,18 +270,18 @@ def test_stagger_spreads_the_episodes_over_the_horizon(tmp_path):
 
 def test_resume_reads_keys_a_checkpoint_predates_with_their_old_values(tmp_path):
     from uav_torchrl.training.checkpoint import config_mismatch
-    from uav_torchrl.training.experiment import ABSENT, RESUMABLE
+    from uav_torchrl.training.resume import ABSENT, RESUMABLE
 
     now = {"agent": {"actor": {"schedule_head": "auto"}}, "trainer": {"stagger": False}}
     old = {"agent": {"actor": {}}, "trainer": {}}
     assert config_mismatch(old, now, RESUMABLE, ABSENT) == [
-        "agent.actor.schedule_head: 'linear' (checkpoint) != 'auto' (now)"
+        "trained with agent.actor.schedule_head='linear', now 'auto'"
     ]
     now["agent"]["actor"]["schedule_head"] = "linear"  # the override that resumes such a run
     assert config_mismatch(old, now, RESUMABLE, ABSENT) == []
-    with pytest.raises(ValueError, match=r"trainer.stagger=1 must be true or false"):
+    with pytest.raises(ValueError, match=r"trainer.stagger=1 is not a boolean: allowed true or"):
         run(tmp_path, "trainer.stagger=1")
-    with pytest.raises(ValueError, match=r"trainer.compile_policy='yes' must be true or false"):
+    with pytest.raises(ValueError, match=r"trainer.compile_policy='yes' is not a boolean"):
         run(tmp_path, "trainer.compile_policy=yes")
 
 

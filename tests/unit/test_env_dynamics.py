@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from tests.conftest import ALWAYS_ARRIVE, RELIABLE, make_env, step
-from uav_torchrl.envs import UAVEnvConfig, physics
+from uav_torchrl.envs import UAVDataCollectionEnv, UAVEnvConfig, physics
 from uav_torchrl.envs import keys as K
 
 DC = [0.0, 160.0]
@@ -249,6 +249,17 @@ def test_out_of_range_discrete_action_is_an_error(key, value, allowed):
     td = env.reset()
     with pytest.raises(ValueError, match=rf"action {key} out of range.*allowed {allowed}"):
         step(env, td, **{key: value})
+
+
+@pytest.mark.parametrize("kernel", ["torch", "cpp"])
+@pytest.mark.parametrize(("speed", "turn"), [(float("nan"), 0.0), (5.0, float("inf"))])
+def test_non_finite_move_is_an_error_naming_the_leaf(kernel, speed, turn):
+    env = UAVDataCollectionEnv(UAVEnvConfig(n_sensors=2), batch_size=[3], seed=0, kernel=kernel)
+    td = env.reset()
+    pattern = r"action \('action', 'move'\) is not finite: got \['(nan|inf)'\]"
+    with pytest.raises(ValueError, match=pattern):
+        step(env, td, speed=speed, turn=turn)
+    assert torch.isfinite(env.get_state()["energy"]).all()  # the state is untouched
 
 
 def test_step_before_reset_is_an_error():

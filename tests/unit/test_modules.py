@@ -238,7 +238,9 @@ def test_per_sensor_schedule_head_adds_the_scores_to_the_linear_logits():
     out = agent.actor(td)
     expected = torch.cat([linear[:, :1], linear[:, 1:] + scores], -1)
     torch.testing.assert_close(out["params", "schedule", "logits"], expected)
-    with pytest.raises(ValueError, match="schedule_head='mlp' must be 'auto', 'linear' or"):
+    with pytest.raises(
+        ValueError, match=r"actor.schedule_head='mlp' is unknown: allowed one of \['auto', 'linear'"
+    ):
         CADRL(env, functools.partial(TRPOUpdate), actor={"schedule_head": "mlp"})
     with pytest.raises(ValueError, match="discrete_head='factorized'"):
         CADRL(env, functools.partial(TRPOUpdate),

@@ -334,7 +334,10 @@ def test_fisher_fraction_is_validated():
     actor = make_actor(Categorical(3), 4, trunk_cells=(8,), mask_key=None)
     with _pytest.raises(ValueError, match=r"fisher_fraction=0.0 out of range"):
         TRPOLoss(actor, make_critic(4, cells=(8,)), fisher_fraction=0.0)
-    with _pytest.raises(ValueError, match=r"fvp='exact' must be 'gauss_newton' or"):
+    with _pytest.raises(
+        ValueError,
+        match=r"fvp='exact' is unknown: allowed one of \['gauss_newton', 'double_backprop'\]",
+    ):
         TRPOLoss(actor, make_critic(4, cells=(8,)), fvp="exact")
 
 

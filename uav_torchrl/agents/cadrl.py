@@ -18,6 +18,7 @@ from torchrl.envs import EnvBase
 from torchrl.objectives import ClipPPOLoss, ValueEstimators
 
 from uav_torchrl.envs import keys as K
+from uav_torchrl.errors import check_choice, check_number, check_widths, config_scope
 from uav_torchrl.modules import SensorScorer, make_actor, make_critic
 from uav_torchrl.objectives import TRPOLoss
 from uav_torchrl.objectives.functional import explained_variance
@@ -53,6 +54,9 @@ class TRPOUpdate:
         fvp: str = "gauss_newton", critic_lr: float = 1e-3,
         critic_epochs: int = 5, minibatch_size: int = 64, normalize_advantage: bool = True,
     ) -> None:  # fmt: skip
+        check_number("critic_lr", critic_lr, 0.0, low_open=True, high_open=True)
+        check_number("critic_epochs", critic_epochs, 1, integer=True)
+        check_number("minibatch_size", minibatch_size, 1, integer=True)
         self.loss = TRPOLoss(
             actor, critic, max_kl=max_kl, damping=damping, cg_iters=cg_iters,
             backtrack_iters=backtrack_iters, backtrack_coeff=backtrack_coeff,
@@ -126,6 +130,13 @@ class PPOUpdate:
         lr: float = 3e-4, epochs: int = 10, minibatch_size: int = 64, max_grad_norm: float = 0.5,
         normalize_advantage: bool = True,
     ) -> None:  # fmt: skip
+        check_number("clip_epsilon", clip_epsilon, 0.0, low_open=True, high_open=True)
+        check_number("entropy_coef", entropy_coef, 0.0, high_open=True)
+        check_number("critic_coef", critic_coef, 0.0, high_open=True)
+        check_number("lr", lr, 0.0, low_open=True, high_open=True)
+        check_number("epochs", epochs, 1, integer=True)
+        check_number("minibatch_size", minibatch_size, 1, integer=True)
+        check_number("max_grad_norm", max_grad_norm, 0.0, low_open=True, high_open=True)
         self.loss = ClipPPOLoss(
             actor, critic, clip_epsilon=clip_epsilon, entropy_bonus=entropy_coef > 0,
             entropy_coeff=entropy_coef, critic_coeff=critic_coef,
@@ -186,15 +197,23 @@ class CADRL(nn.Module):
         device: str | torch.device = "cpu",
     ) -> None:  # fmt: skip
         super().__init__()
+        check_number("gamma", gamma, 0.0, 1.0)
+        check_number("lmbda", lmbda, 0.0, 1.0)
         obs_dim = env.observation_spec[K.OBSERVATION].shape[-1]
         mask_key = K.SCHEDULE_MASK if K.SCHEDULE_MASK in env.observation_spec else None
-        actor = dict(actor or {})
+        with config_scope("actor"):
+            self.actor = self._make_actor(env, obs_dim, mask_key, dict(actor or {}), device)
+        with config_scope("critic"):
+            self.critic = make_critic(obs_dim, device=device, **(critic or {}))
+        with config_scope("loss"):
+            self.rule = loss(actor=self.actor, critic=self.critic, gamma=gamma, lmbda=lmbda)
+
+    @staticmethod
+    def _make_actor(env: EnvBase, obs_dim: int, mask_key: str | None, actor: dict,
+                    device: str | torch.device) -> nn.Module:  # fmt: skip
         # no key: the paper's actor, as checkpoints from before the option was added were built
         head, cells = actor.pop("schedule_head", "linear"), actor.pop("scorer_cells", (64, 64))
-        if head not in ("auto", "linear", "per_sensor"):
-            raise ValueError(
-                f"actor.schedule_head={head!r} must be 'auto', 'linear' or 'per_sensor'"
-            )
+        check_choice("schedule_head", head, ("auto", "linear", "per_sensor"))
         if head == "auto":
             factorized = actor.get("discrete_head", "factorized") == "factorized"
             head = "per_sensor" if mask_key is not None and factorized else "linear"
@@ -202,11 +221,10 @@ class CADRL(nn.Module):
             if mask_key is None:
                 raise ValueError("actor.schedule_head=per_sensor needs the UAV env (env=uav)")
             n_max = env.observation_spec[K.SCHEDULE_MASK].shape[-1] - 1
+            cells = check_widths("scorer_cells", cells)
             actor["schedule_scorer"] = SensorScorer(n_max, cells).to(device)
-        self.actor = make_actor(env.full_action_spec_unbatched, obs_dim, mask_key=mask_key,
-                                device=device, **actor)  # fmt: skip
-        self.critic = make_critic(obs_dim, device=device, **(critic or {}))
-        self.rule = loss(actor=self.actor, critic=self.critic, gamma=gamma, lmbda=lmbda)
+        return make_actor(env.full_action_spec_unbatched, obs_dim, mask_key=mask_key,
+                          device=device, **actor)  # fmt: skip
 
     @property
     def policy(self) -> nn.Module:

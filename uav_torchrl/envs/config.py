@@ -12,6 +12,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from uav_torchrl.errors import ConfigError
+
 # A range is (low, high, low inclusive, high inclusive).
 _UNIT = (0.0, 1.0, True, True)
 
@@ -75,7 +77,7 @@ class UAVEnvConfig:
         for name in _INT_FIELDS:
             value = getattr(self, name)
             if value is not None and (isinstance(value, bool) or not isinstance(value, int)):
-                raise ValueError(f"{name}={value!r} must be an integer")
+                raise ConfigError(name, value, "an integer")
         for name, rng in _RANGES.items():
             _check_range(name, getattr(self, name), *rng)
         self._check_relations()
@@ -168,12 +170,12 @@ def _check_range(
     name: str, value: Any, low: float, high: float, low_in: bool, high_in: bool
 ) -> None:
     if isinstance(value, bool) or not isinstance(value, int | float):
-        raise ValueError(f"{name}={value!r} is not a number")
+        raise ConfigError(name, value, "a number")
     ok_low = value >= low if low_in else value > low
     ok_high = value <= high if high_in else value < high
     if not (ok_low and ok_high and math.isfinite(value)):
         lo, hi = ("[" if low_in else "("), ("]" if high_in else ")")
-        raise ValueError(f"{name}={value} out of range: allowed {lo}{low:g}, {high:g}{hi}")
+        raise ConfigError(name, value, f"{lo}{low:g}, {high:g}{hi}")
 
 
 def _int_range(low: int) -> tuple[float, float, bool, bool]:

@@ -234,7 +234,7 @@ class UAVDataCollectionEnv(EnvBase):
         move = tensordict.get(K.MOVE).detach().to(torch.float32)  # no gradient through the env
         schedule = tensordict.get(K.SCHEDULE).reshape(self.num_envs, 1).long()
         offload = tensordict.get(K.OFFLOAD).reshape(self.num_envs, 1).long()
-        self._check_discrete(schedule, offload)
+        self._check_action(move, schedule, offload)
         arrivals, uniforms = self._draw()
         args = (self._task, self._state, move, schedule, offload, arrivals, uniforms)
         if self.kernel == "cpp":
@@ -257,13 +257,22 @@ class UAVDataCollectionEnv(EnvBase):
         uniforms = torch.bitwise_right_shift(words, 8).float().add_(self._u_shift)
         return arrivals, uniforms.mul_(self._u_scale)
 
-    def _check_discrete(self, schedule: Tensor, offload: Tensor) -> None:
-        """Raises on a discrete action out of range (one device sync per step)."""
+    def _check_action(self, move: Tensor, schedule: Tensor, offload: Tensor) -> None:
+        """Raises on a discrete action out of range or a non-finite move (one device sync per
+        step): clipping would pass a NaN through and corrupt the episode's state."""
         c = self._int
         negative = torch.bitwise_or(schedule, offload) < c["zero"]
-        if bool((negative | (schedule > c["n_max"]) | (offload > c["one"])).any()):
+        discrete_bad = (negative | (schedule > c["n_max"]) | (offload > c["one"])).any()
+        if bool(discrete_bad | ~torch.isfinite(move).all()):
             n = self.config.n_max
             bad_schedule = (schedule < 0) | (schedule > n)
+            if not bool(discrete_bad):
+                values = sorted({str(v) for v in move[~torch.isfinite(move)].tolist()})
+                raise ValueError(
+                    f"action ('action', 'move') is not finite: got {values}, allowed finite "
+                    f"[speed, turn] (clipped to [0, {self.config.max_speed:g}] and "
+                    f"[-{self.config.max_turn:g}, {self.config.max_turn:g}])"
+                )
             field, allowed, values = (
                 ("schedule", f"{{0..{n}}}", schedule[bad_schedule])
                 if bool(bad_schedule.any())

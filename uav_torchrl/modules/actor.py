@@ -42,7 +42,9 @@ from torchrl.modules.distributions import (
     TanhNormal,
 )
 
+from uav_torchrl.errors import check_choice, check_widths
 from uav_torchrl.modules.networks import (
+    ACTIVATIONS,
     CategoricalHead,
     ContinuousHead,
     Head,
@@ -339,8 +341,10 @@ def make_actor(
         sampler is tensordict's ``ProbabilisticTensorDictModule``: torchrl's module samples and
         scores the components one by one, which would bypass the split into leaves.
     """
-    _check_choice("continuous", continuous, ("tanh_normal", "normal"))
-    _check_choice("discrete_head", discrete_head, ("factorized", "joint"))
+    check_choice("continuous", continuous, ("tanh_normal", "normal"))
+    check_choice("discrete_head", discrete_head, ("factorized", "joint"))
+    trunk_cells = check_widths("trunk_cells", trunk_cells)
+    check_choice("activation", activation, sorted(ACTIVATIONS))
     leaves, n_batch = action_leaves(action_spec)
     plan = _Plan(n_batch, mask_key, torch.device(device) if device is not None else None)
     discrete = []
@@ -394,8 +398,3 @@ def _leaf_name(key: NestedKey) -> str:
 def _as_tuple(key: NestedKey) -> tuple[str, ...]:
     key = unravel_key(key)
     return (key,) if isinstance(key, str) else key
-
-
-def _check_choice(name: str, value: str, choices: Sequence[str]) -> None:
-    if value not in choices:
-        raise ValueError(f"{name}={value!r} must be one of {list(choices)}")

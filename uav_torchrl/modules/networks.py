@@ -19,6 +19,8 @@ from torch import Tensor, nn
 from torch.nn import functional as F
 from torchrl.modules import MLP
 
+from uav_torchrl.errors import check_choice, check_widths
+
 ACTIVATIONS: dict[str, type[nn.Module]] = {"relu": nn.ReLU, "tanh": nn.Tanh, "elu": nn.ELU}
 
 ScaleType = Literal["param", "state"]
@@ -31,8 +33,7 @@ _MIN_SCALE = 1e-4
 
 def activation_class(name: str) -> type[nn.Module]:
     """The ``nn.Module`` class of an activation name (``"relu"``, ``"tanh"``, ``"elu"``)."""
-    if name not in ACTIVATIONS:
-        raise ValueError(f"activation={name!r} unknown: choose one of {sorted(ACTIVATIONS)}")
+    check_choice("activation", name, sorted(ACTIVATIONS))
     return ACTIVATIONS[name]
 
 
@@ -46,9 +47,7 @@ def make_mlp(
 ) -> MLP:
     """An MLP ``in_features -> cells -> out_features``; with ``out_features=None`` its output is
     the last hidden layer, activated (a trunk)."""
-    cells = list(cells)
-    if not cells or min(cells) < 1:
-        raise ValueError(f"cells={cells} must be a non-empty list of positive widths")
+    cells = check_widths("cells", cells)
     last = out_features is None
     return MLP(
         in_features=in_features,

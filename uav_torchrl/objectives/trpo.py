@@ -32,6 +32,7 @@ from torch import Tensor
 from torchrl.objectives import LossModule
 from torchrl.objectives.utils import ValueEstimators, dispatch_value_estimator
 
+from uav_torchrl.errors import check_choice, check_number
 from uav_torchrl.objectives.functional import (
     GaussNewtonFisher,
     HessianFisher,
@@ -140,16 +141,17 @@ class TRPOLoss(LossModule):
         critic_coef: float = 1.0,
         entropy_coef: float = 0.0,
     ) -> None:
-        if kl_constraint not in ("joint", "per_head", "separate"):
-            raise ValueError(
-                f"kl_constraint={kl_constraint!r} must be 'joint', 'per_head' or 'separate'"
-            )
-        if fvp not in ("gauss_newton", "double_backprop"):
-            raise ValueError(f"fvp={fvp!r} must be 'gauss_newton' or 'double_backprop'")
-        if max_kl <= 0 or damping < 0 or cg_iters < 1 or backtrack_iters < 1:
-            raise ValueError("need max_kl > 0, damping >= 0, cg_iters >= 1, backtrack_iters >= 1")
-        if not 0 < backtrack_coeff < 1:
-            raise ValueError(f"backtrack_coeff={backtrack_coeff} must be in (0, 1)")
+        check_choice("kl_constraint", kl_constraint, ("joint", "per_head", "separate"))
+        check_choice("fvp", fvp, ("gauss_newton", "double_backprop"))
+        check_number("max_kl", max_kl, 0.0, low_open=True, high_open=True)
+        check_number("damping", damping, 0.0, high_open=True)
+        check_number("cg_iters", cg_iters, 1, integer=True)
+        check_number("backtrack_iters", backtrack_iters, 1, integer=True)
+        check_number("backtrack_coeff", backtrack_coeff, 0.0, 1.0, low_open=True, high_open=True)
+        check_number("accept_ratio", accept_ratio, 0.0)  # inf: no step is ever accepted
+        check_number("fisher_fraction", fisher_fraction, 0.0, 1.0, low_open=True)
+        check_number("critic_coef", critic_coef, 0.0, high_open=True)
+        check_number("entropy_coef", entropy_coef, 0.0, high_open=True)
         super().__init__()
         self._in_keys: list[NestedKey] | None = None
         self.convert_to_functional(actor_network, "actor_network")
@@ -157,8 +159,6 @@ class TRPOLoss(LossModule):
         self.max_kl, self.damping, self.cg_iters = max_kl, damping, cg_iters
         self.backtrack_iters, self.backtrack_coeff = backtrack_iters, backtrack_coeff
         self.accept_ratio, self.kl_constraint = accept_ratio, kl_constraint
-        if not 0.0 < fisher_fraction <= 1.0:
-            raise ValueError(f"fisher_fraction={fisher_fraction} out of range: allowed (0, 1]")
         self.fisher_fraction = fisher_fraction
         split = hasattr(actor_network, "get_dist_params") and not getattr(
             actor_network, "return_composite", False

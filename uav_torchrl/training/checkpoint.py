@@ -56,11 +56,17 @@ def save_checkpoint(path: Path, payload: dict[str, Any]) -> None:
 def load_checkpoint(path: Path) -> dict[str, Any]:
     """Loads and checks a checkpoint; raises :class:`CheckpointError` naming the problem."""
     if not path.is_file():
-        raise CheckpointError(f"checkpoint {path} does not exist")
+        raise CheckpointError(
+            f"checkpoint {path} does not exist: give a train run's dir (it holds "
+            "checkpoints/last.pt once the run has written its first checkpoint)"
+        )
     try:
         payload = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as err:  # torch raises several types for truncated or foreign files
-        raise CheckpointError(f"checkpoint {path} is corrupt or not a torch file: {err}") from err
+        raise CheckpointError(  # torch's own message runs to dozens of lines
+            f"checkpoint {path} is corrupt or not a torch file ({type(err).__name__}): give "
+            "a train run's dir or its checkpoints/last.pt"
+        ) from err
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
         raise CheckpointError(f"checkpoint {path} is not a {FORMAT} file")
     missing = [k for k in REQUIRED if k not in payload]
@@ -70,7 +76,7 @@ def load_checkpoint(path: Path) -> dict[str, Any]:
 
 
 def config_mismatch(
-    saved: dict, current: dict, ignore: tuple[str, ...], absent: dict[str, Any] | None = None
+    saved: dict, current: dict, ignore: tuple[str, ...] = (), absent: dict[str, Any] | None = None
 ) -> list[str]:
     """Dotted keys whose values differ between two nested config dicts (``ignore`` prefixes are
     skipped): a resumed run must train the same thing. ``absent`` gives the value a key had
@@ -86,7 +92,7 @@ def config_mismatch(
                 name = f"{prefix}.{key}" if prefix else str(key)
                 walk(a.get(key, absent.get(name)), b.get(key), name)
         elif a != b:
-            out.append(f"{prefix}: {a!r} (checkpoint) != {b!r} (now)")
+            out.append(f"trained with {prefix}={a!r}, now {b!r}")
 
     walk(saved, current, "")
     return out

@@ -107,6 +107,9 @@ def format_table(rows: dict[str, dict[str, dict[str, float]]]) -> str:
             for m in names
         ]
         lines.append(f"{label:<{width}}  " + "  ".join(cells))
+    counts = sorted({s["n"] for r in rows.values() for s in r.values()})
+    n = ", ".join(str(c) for c in counts)
+    lines.append(f"mean ± standard deviation over the episodes of each row (n = {n})")
     return "\n".join(lines)
 
 

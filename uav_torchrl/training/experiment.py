@@ -8,6 +8,7 @@ arguments. ``resume=RUN_DIR`` continues the run kept in that dir from ``checkpoi
 from __future__ import annotations
 
 import json
+import math
 import signal
 import time
 from contextlib import contextmanager
@@ -25,6 +26,13 @@ from tqdm import tqdm
 
 from uav_torchrl.envs import UAVDataCollectionEnv
 from uav_torchrl.envs import keys as K
+from uav_torchrl.errors import (
+    ConfigError,
+    TrainingDivergedError,
+    check_bool,
+    check_number,
+    config_scope,
+)
 from uav_torchrl.training.checkpoint import (
     CheckpointError,
     config_mismatch,
@@ -35,30 +43,11 @@ from uav_torchrl.training.checkpoint import (
 )
 from uav_torchrl.training.evaluation import evaluate_policy, evaluation_report
 from uav_torchrl.training.logging import MetricsLogger, make_backend, read_rows
+from uav_torchrl.training.resume import ABSENT, RESUMABLE, checkpoint_path
 
-# Config keys a resumed run may change (budgets, logging, where it runs).
-RESUMABLE = (
-    "resume",
-    "device",
-    "compare_baselines",
-    "logger",
-    "trainer.total_frames",
-    "trainer.progress",
-    "trainer.eval_interval",
-    "trainer.checkpoint_interval",
-    "trainer.eval_episodes",
-    "env.kernel",  # the same slot (floats may round differently)
-    "trainer.compile_policy",  # the same policy (compiled sampling draws other random numbers)
-    "agent.loss.fvp",  # the same Fisher-vector products
-)
-# The values of config keys added after a checkpoint was written, for resuming it.
-ABSENT = {
-    "env.kernel": "torch",
-    "trainer.stagger": False,
-    "agent.actor.schedule_head": "linear",
-    "agent.actor.scorer_cells": [64, 64],
-}
 EPISODE_REWARD = "episode_reward"
+# Diagnostics that are NaN by definition in some batches (a constant critic target).
+MAY_BE_NAN = {"loss/explained_variance"}
 
 
 class Experiment:
@@ -73,10 +62,13 @@ class Experiment:
 
     def __init__(self, cfg: DictConfig, run_dir: Path, name: str = "agent") -> None:
         self.cfg, self.name = cfg, name
-        self.run_dir = Path(cfg.resume) if cfg.get("resume") else Path(run_dir)
-        self.run_dir.mkdir(parents=True, exist_ok=True)
-        self.ckpt_path = self.run_dir / "checkpoints" / "last.pt"
-        self.iteration, self.frames, self._stop = 0, 0, False
+        resume = Path(cfg.resume) if cfg.get("resume") else None
+        if resume is not None and resume.suffix == ".pt":  # RUN_DIR/checkpoints/last.pt
+            resume = resume.parents[1]
+        self.run_dir = resume or Path(run_dir)
+        self.ckpt_path = checkpoint_path(self.run_dir)
+        self.iteration, self.frames = 0, 0
+        self.stopped_by: int | None = None  # the signal that stopped the run
         self._setup()
 
     # -- set-up -----------------------------------------------------------------------------------
@@ -84,14 +76,18 @@ class Experiment:
         """validate → seed → envs → agent → collector → logger → (resume) RNG states."""
         checkpoint = self._validate()
         torch.manual_seed(self.cfg.seed)
-        self._make_envs()
+        with config_scope("env"):
+            self._make_envs()
         self._stagger = self._stagger_groups()
-        self.agent = instantiate(self.cfg.agent, env=self.env, device=self.cfg.device)
+        with config_scope("agent"):
+            self.agent = instantiate(self.cfg.agent, env=self.env, device=self.cfg.device)
         if checkpoint is not None:
             self._restore_progress(checkpoint)
+        self.run_dir.mkdir(parents=True, exist_ok=True)
         self._make_collector()
         self._make_logger(checkpoint)
         self._start_iteration = 0  # the iteration count when the envs last started afresh
+        self._good_iteration = checkpoint["iteration"] if checkpoint else None  # last checkpoint
         if checkpoint is not None:  # last: building the collector may draw random numbers
             set_rng_state(checkpoint["rng"])
             if "env_rng" in checkpoint and isinstance(self.env, UAVDataCollectionEnv):
@@ -102,22 +98,22 @@ class Experiment:
         t = self.cfg.trainer
         for name in ("total_frames", "frames_per_batch", "num_envs", "eval_interval",
                      "checkpoint_interval", "eval_episodes"):  # fmt: skip
-            if not isinstance(t[name], int) or t[name] < 1:
-                raise ValueError(f"trainer.{name}={t[name]!r} out of range: must be an int >= 1")
+            check_number(f"trainer.{name}", t[name], 1, integer=True)
         if t.frames_per_batch % t.num_envs:
-            raise ValueError(
-                f"trainer.frames_per_batch={t.frames_per_batch} must be a multiple of "
-                f"trainer.num_envs={t.num_envs}"
-            )
-        for name in ("stagger", "compile_policy"):
-            if not isinstance(t.get(name, False), bool):
-                raise ValueError(f"trainer.{name}={t[name]!r} must be true or false")
+            raise ConfigError(
+                "trainer.frames_per_batch", t.frames_per_batch,
+                f"a multiple of trainer.num_envs={t.num_envs}",
+            )  # fmt: skip
+        for name in ("stagger", "compile_policy", "progress"):
+            check_bool(f"trainer.{name}", t.get(name, False))
         if not self.cfg.get("resume"):
             return None
         checkpoint = load_checkpoint(self.ckpt_path)
         diff = config_mismatch(checkpoint["config"], self._plain_config(), RESUMABLE, ABSENT)
         if diff:
-            raise CheckpointError(f"{self.ckpt_path} was trained with another config: {diff}")
+            raise CheckpointError(
+                f"{self.ckpt_path} was trained with another config: {'; '.join(diff)}"
+            )
         return checkpoint
 
     def _make_envs(self) -> None:
@@ -212,45 +208,72 @@ class Experiment:
         return OmegaConf.to_container(self.cfg, resolve=True)  # type: ignore[return-value]
 
     # -- loop -------------------------------------------------------------------------------------
-    def run(self) -> dict[str, Any]:
-        """Trains until ``trainer.total_frames`` (or a stop signal), then evaluates and writes
-        ``eval.json``; returns that report."""
+    def run(self) -> dict[str, Any] | None:
+        """Trains until ``trainer.total_frames``, then evaluates, writes ``eval.json`` and returns
+        that report. A stop signal ends the run after the current iteration with a checkpoint
+        and returns None (:attr:`stopped_by` is the signal); a non-finite policy or loss raises
+        :class:`~uav_torchrl.errors.TrainingDivergedError`, keeping the last good checkpoint."""
         t = self.cfg.trainer
         bar = tqdm(total=t.total_frames, initial=self.frames, disable=not t.get("progress", True),
                    unit="frames", dynamic_ncols=True)  # fmt: skip
         start = time.perf_counter()
-        stagger = self._stagger  # from the envs' (re)start
-        with self._stop_signals():
-            for batch in self.collector if self.frames < t.total_frames else ():
-                self.iteration += 1
-                self.frames += batch.numel()
-                since_start = self.iteration - 1 - self._start_iteration
-                if since_start < len(stagger):
-                    self.collector.reset(index=stagger[since_start])
-                metrics = {**self._train_metrics(batch), **self.agent.update(batch)}
-                if self.iteration % t.eval_interval == 0:
-                    metrics.update(self._evaluate(prefix="eval/"))
-                metrics["time/elapsed"] = time.perf_counter() - start
-                metrics["time/fps"] = self.frames / max(metrics["time/elapsed"], 1e-9)
-                self.logger.log(self.frames, self.iteration, metrics)
-                bar.update(batch.numel())
-                bar.set_postfix(
-                    {
-                        k.split("/")[1]: f"{metrics[k]:.3g}"
-                        for k in ("train/return", "eval/cost")
-                        if k in metrics
-                    }
-                )
-                if self._stop or self.iteration % t.checkpoint_interval == 0:
-                    self._checkpoint()
-                if self._stop or self.frames >= t.total_frames:
-                    break
-        bar.close()
-        self._checkpoint()
-        self.collector.shutdown()
-        report = self._final_report()
-        self.logger.close()
-        return report
+        try:
+            with self._stop_signals():
+                for batch in self.collector if self.frames < t.total_frames else ():
+                    self._iterate(batch, start, bar)
+                    if self.stopped_by is not None or self.frames >= t.total_frames:
+                        break
+            bar.close()
+            if self._good_iteration != self.iteration:
+                self._checkpoint()
+            return None if self.stopped_by is not None else self._final_report()
+        finally:
+            bar.close()
+            self.collector.shutdown()
+            self.logger.close()
+
+    def _iterate(self, batch: TensorDictBase, start: float, bar: tqdm) -> None:
+        """One iteration on a collected batch: update → check → log → evaluate → checkpoint."""
+        t = self.cfg.trainer
+        self.iteration += 1
+        self.frames += batch.numel()
+        since_start = self.iteration - 1 - self._start_iteration
+        if since_start < len(self._stagger):
+            self.collector.reset(index=self._stagger[since_start])
+        metrics = {**self._train_metrics(batch), **self.agent.update(batch)}
+        self._check_finite(metrics)
+        if self.iteration % t.eval_interval == 0:
+            metrics.update(self._evaluate(prefix="eval/"))
+        metrics["time/elapsed"] = time.perf_counter() - start
+        metrics["time/fps"] = self.frames / max(metrics["time/elapsed"], 1e-9)
+        self.logger.log(self.frames, self.iteration, metrics)
+        bar.update(batch.numel())
+        shown = {k.split("/")[1]: f"{metrics[k]:.3g}" for k in ("train/return", "eval/cost")
+                 if k in metrics}  # fmt: skip
+        bar.set_postfix(shown)
+        if self.stopped_by is not None or self.iteration % t.checkpoint_interval == 0:
+            self._checkpoint()
+
+    def _check_finite(self, metrics: dict[str, float]) -> None:
+        """Stops the run before anything of a non-finite update is logged or checkpointed."""
+        losses = {k: v for k, v in metrics.items() if k.startswith("loss/") and k not in MAY_BE_NAN}
+        bad = [k for k, v in losses.items() if not math.isfinite(v)]
+        params = [p.detach().reshape(-1) for p in self.agent.parameters()]
+        if params and not bool(torch.cat(params).isfinite().all()):
+            bad.insert(0, "the agent's parameters")
+        if not bad:
+            return
+        kept = (
+            f"the last good checkpoint, {self.ckpt_path} (iteration {self._good_iteration}), is "
+            f"kept: resume={self.run_dir} continues from it"
+            if self._good_iteration is not None
+            else "no checkpoint had been written"
+        )
+        raise TrainingDivergedError(
+            f"training turned non-finite at iteration {self.iteration} ({self.frames} frames): "
+            f"{', '.join(bad)}; nothing of this iteration was saved and {kept} (a smaller step, "
+            "e.g. agent.loss.max_kl or the learning rates, may avoid it)"
+        )
 
     def _train_metrics(self, batch: TensorDictBase) -> dict[str, float]:
         nxt = batch.get("next")
@@ -299,15 +322,16 @@ class Experiment:
             payload["env_state"] = self.env.get_state()  # the in-flight episodes
             payload["carrier"] = self.collector._carrier.to_dict()
         save_checkpoint(self.ckpt_path, payload)
+        self._good_iteration = self.iteration
 
     @contextmanager
     def _stop_signals(self):
         """SIGINT/SIGTERM finish the current iteration, checkpoint and stop; a second one exits."""
 
         def handler(signum, frame):
-            if self._stop:
+            if self.stopped_by is not None:
                 raise KeyboardInterrupt
-            self._stop = True
+            self.stopped_by = signum
 
         previous = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
         try:

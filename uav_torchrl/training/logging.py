@@ -46,15 +46,18 @@ def make_backend(
         return CSVLogger(exp_name=exp_name, log_dir=str(run_dir / "csv"))
     if mode not in ("offline", "online"):
         raise ValueError(f"logger.mode={mode!r} is not one of ['offline', 'online']")
+    # wandb.init(dir=D) writes its runs to D/wandb: with D the run dir they land in
+    # <run dir>/wandb/offline-run-*, and the cache, config and artifacts stay beside them
     wandb_dir = run_dir / "wandb"
-    dirs = (("WANDB_DIR", ""), ("WANDB_CACHE_DIR", "cache"), ("WANDB_CONFIG_DIR", "config"),
+    dirs = (("WANDB_CACHE_DIR", "cache"), ("WANDB_CONFIG_DIR", "config"),
             ("WANDB_DATA_DIR", "data"), ("WANDB_ARTIFACT_DIR", "artifacts"))  # fmt: skip
     for var, sub in dirs:
         path = wandb_dir / sub
         path.mkdir(parents=True, exist_ok=True)
         os.environ[var] = str(path)
+    os.environ["WANDB_DIR"] = str(run_dir)
     os.environ["WANDB_SILENT"] = "true"
-    return WandbLogger(exp_name=exp_name, offline=mode == "offline", save_dir=str(wandb_dir),
+    return WandbLogger(exp_name=exp_name, offline=mode == "offline", save_dir=str(run_dir),
                        project=project, id=run_id, group=group, config=config,
                        log_env_packages=False)  # fmt: skip
 

@@ -1,4 +1,4 @@
-# Trainer keys are the same for every agent.
+# The default budget: 300k frames (3000 UAV episodes), about 2.5 minutes of CADRL here.
 total_frames: 300000         # env steps to collect (3000 UAV episodes)
 frames_per_batch: 2000       # one on-policy batch (paper D = 2048; 2000 = 20 whole episodes)
 num_envs: 40                 # envs collecting in parallel: a batch is half an episode of each

@@ -1,0 +1,44 @@
+# python -m uav_torchrl.train [agent=cadrl] [agent/loss=trpo|ppo] [env=uav|gym] [trainer=default|smoke|paper] [logger=wandb|csv|none]
+defaults:
+  - agent: cadrl
+  - env: uav
+  - trainer: default
+  - logger: wandb
+  - override hydra/job_logging: uav
+  - _self_
+
+seed: 0                      # seeds torch, the training env (seed) and the evaluation env (seed + 1)
+device: cpu                  # where envs and networks live (cpu or cuda)
+resume: null                 # RUN_DIR of an interrupted run: continue it with its own config (budgets, logging and device may be overridden)
+compare_baselines: true      # after training on env=uav, print the AoI heuristic and random beside it
+
+hydra:
+  run:
+    dir: ${uav_run_dir:${resume},outputs/train/${now:%Y-%m-%d_%H-%M-%S}}
+  output_subdir: ${uav_output_subdir:${resume}}
+  sweep:
+    dir: outputs/train/multirun/${now:%Y-%m-%d_%H-%M-%S}
+    subdir: ${hydra:job.num}_${uav_flat:${hydra:job.override_dirname}}
+  job:
+    chdir: false
+  help:
+    app_name: uav_torchrl.train
+    header: |
+      python -m uav_torchrl.train: train an agent (CADRL by default) on the UAV task or a gymnasium task.
+      Examples:
+        python -m uav_torchrl.train trainer=smoke                 # seconds
+        python -m uav_torchrl.train agent/loss=ppo env.n_sensors=12
+        python -m uav_torchrl.train resume=outputs/train/<run>    # continue an interrupted run
+        python -m uav_torchrl.train -m seed=0,1,2                 # a Hydra multirun
+    footer: |
+      Exit status: 0 done, 2 bad input (one line says which), 3 training turned non-finite,
+      128 + signal (130 SIGINT, 143 SIGTERM) stopped and checkpointed: resume=RUN_DIR continues it.
+      Use --hydra-help for Hydra's own options.
+    template: |
+      ${hydra.help.header}
+      == Config groups (group=option) ==
+      ${uav_groups:agent,agent/loss,env,trainer,logger}
+
+      == Config (override any value: key=value) ==
+      $CONFIG
+      ${hydra.help.footer}

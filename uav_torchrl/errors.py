@@ -1,0 +1,113 @@
+"""Errors that tell a user what to fix, and the exit statuses of the entry points.
+
+A :class:`ConfigError` names the config field (``max_kl=-1 out of range: allowed (0, inf)``);
+:func:`config_scope` prefixes the field with where it sits in the composed config, so the
+message the entry point prints is the override to fix (``agent.loss.max_kl=-1 ...``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+from contextlib import contextmanager
+from typing import Any
+
+# Exit statuses of the entry points (README "Exit statuses").
+EXIT_OK = 0
+EXIT_BAD_INPUT = 2  # a config value, an override, a checkpoint or a run dir: one line says which
+EXIT_DIVERGED = 3  # training turned non-finite; the last good checkpoint is kept
+EXIT_SIGNAL_BASE = 128  # + the signal number (130 SIGINT, 143 SIGTERM): stopped, resumable
+
+
+class ConfigError(ValueError):
+    """A config value out of range or of the wrong type.
+
+    Args:
+        field: the field's name where the error is raised (``"max_kl"``).
+        value: the value given.
+        allowed: what would be accepted (``"(0, inf)"``, ``"a list of positive ints"``).
+        problem: what is wrong with it.
+    """
+
+    def __init__(self, field: str, value: Any, allowed: str, problem: str = "out of range"):
+        self.field, self.value, self.allowed, self.problem = field, value, allowed, problem
+        super().__init__(f"{field}={value!r} {problem}: allowed {allowed}")
+
+    def within(self, prefix: str) -> ConfigError:
+        """The same error with the field's config path prefixed (``loss.max_kl``)."""
+        err = ConfigError(f"{prefix}.{self.field}", self.value, self.allowed, self.problem)
+        err.__cause__ = self.__cause__
+        return err
+
+
+class TrainingDivergedError(RuntimeError):
+    """The policy's parameters or a loss turned NaN or infinite during training."""
+
+
+def user_error(err: BaseException) -> BaseException | None:
+    """The error a user can fix behind ``err`` (a :class:`ConfigError`, another
+    ``ValueError``, a missing file), looking through the wrappers Hydra's ``instantiate`` adds;
+    None for anything else (a bug, whose traceback matters)."""
+    seen: BaseException | None = err
+    while seen is not None:
+        if isinstance(seen, ValueError | FileNotFoundError | TrainingDivergedError):
+            return seen
+        if type(seen).__name__ != "InstantiationException":
+            return None
+        seen = seen.__cause__
+    return None
+
+
+@contextmanager
+def config_scope(prefix: str) -> Iterator[None]:
+    """Prefixes the field of a :class:`ConfigError` raised inside (also through Hydra's
+    ``InstantiationException``) with ``prefix``."""
+    try:
+        yield
+    except Exception as err:
+        found = user_error(err)
+        if isinstance(found, ConfigError):
+            raise found.within(prefix) from err
+        raise
+
+
+def check_number(field: str, value: Any, low: float = -math.inf, high: float = math.inf, *,
+                 low_open: bool = False, high_open: bool = False,
+                 integer: bool = False) -> None:  # fmt: skip
+    """Raises a :class:`ConfigError` unless ``value`` is a (finite, for closed bounds) number
+    in the interval; ``integer`` asks for an int."""
+    kind = int if integer else (int, float)
+    ok = isinstance(value, kind) and not isinstance(value, bool)
+    if ok:
+        ok = (value > low if low_open else value >= low) and (
+            value < high if high_open else value <= high
+        )
+        ok = ok and not math.isnan(value)
+    if not ok:
+        lo = "(" if low_open or math.isinf(low) else "["
+        hi = ")" if high_open or math.isinf(high) else "]"
+        what = "an int in" if integer else "a number in"
+        raise ConfigError(field, value, f"{what} {lo}{low:g}, {high:g}{hi}")
+
+
+def check_choice(field: str, value: Any, choices: tuple | list) -> None:
+    """Raises a :class:`ConfigError` unless ``value`` is one of ``choices``."""
+    if value not in choices:
+        raise ConfigError(field, value, f"one of {list(choices)}", "is unknown")
+
+
+def check_bool(field: str, value: Any) -> None:
+    """Raises a :class:`ConfigError` unless ``value`` is ``True`` or ``False``."""
+    if not isinstance(value, bool):
+        raise ConfigError(field, value, "true or false", "is not a boolean")
+
+
+def check_widths(field: str, value: Any) -> list[int]:
+    """A list of positive ints (layer widths), or a :class:`ConfigError`."""
+    if isinstance(value, str) or not hasattr(value, "__iter__"):
+        raise ConfigError(field, value, "a list of positive ints, e.g. [256, 256]", "is invalid")
+    widths = list(value)
+    if not widths or not all(isinstance(w, int) and not isinstance(w, bool) and w > 0
+                             for w in widths):  # fmt: skip
+        raise ConfigError(field, value, "a list of positive ints, e.g. [256, 256]", "is invalid")
+    return widths

@@ -1,0 +1,119 @@
+"""``resume=RUN_DIR``: the config of a resumed run is the one its checkpoint was trained with;
+command-line overrides apply only to the keys that may change (:data:`RESUMABLE`), and an
+override of any other key to another value is an error naming the key and both values."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Iterator
+from pathlib import Path
+from typing import Any
+
+from hydra.core.override_parser.overrides_parser import OverridesParser
+from omegaconf import DictConfig, OmegaConf
+
+from uav_torchrl.training.checkpoint import CheckpointError, load_checkpoint
+
+# Config keys a resumed run may change (budgets, logging, where it runs).
+RESUMABLE = (
+    "resume",
+    "device",
+    "compare_baselines",
+    "logger",
+    "trainer.total_frames",
+    "trainer.progress",
+    "trainer.eval_interval",
+    "trainer.checkpoint_interval",
+    "trainer.eval_episodes",
+    "env.kernel",  # the same slot (floats may round differently)
+    "trainer.compile_policy",  # the same policy (compiled sampling draws other random numbers)
+    "agent.loss.fvp",  # the same Fisher-vector products
+)
+# The values of config keys added after a checkpoint was written, for resuming it.
+ABSENT = {
+    "env.kernel": "torch",
+    "trainer.stagger": False,
+    "agent.actor.schedule_head": "linear",
+    "agent.actor.scorer_cells": [64, 64],
+}
+_MISSING = object()
+
+
+def is_resumable(key: str) -> bool:
+    """Whether the dotted config ``key`` may change when a run is resumed."""
+    return any(key == p or key.startswith(p + ".") for p in RESUMABLE)
+
+
+def checkpoint_path(run_dir: Path) -> Path:
+    """``RUN_DIR/checkpoints/last.pt`` (a path to a ``.pt`` file is taken as it is)."""
+    return run_dir if run_dir.suffix == ".pt" else run_dir / "checkpoints" / "last.pt"
+
+
+def resumed_config(
+    cfg: DictConfig, overrides: Iterable[str], groups: Iterable[str]
+) -> tuple[DictConfig, dict[str, Any]]:
+    """The config to resume ``cfg.resume`` with, and its checkpoint.
+
+    Args:
+        cfg: the config Hydra composed for this command (its defaults plus ``overrides``).
+        overrides: the command line's overrides (Hydra's ``overrides.task``).
+        groups: the config group names (Hydra's ``runtime.choices``): an override of a group
+            (``trainer=smoke``) stands for every key under it.
+
+    Raises:
+        CheckpointError: the run dir has no readable checkpoint, or an override changes a key
+            that must stay as it was (the message names each such key and both values).
+    """
+    run_dir = Path(cfg.resume)
+    checkpoint = load_checkpoint(checkpoint_path(run_dir))
+    saved: dict[str, Any] = checkpoint["config"]
+    current = OmegaConf.to_container(cfg, resolve=True)
+    merged = OmegaConf.create(saved)
+    conflicts = []
+    for key in _touched(overrides, set(groups)):
+        leaves = set(_leaves(_get(current, key), key)) | set(_leaves(_get(saved, key), key))
+        for leaf in sorted(leaves):
+            now, then = _get(current, leaf), _get(saved, leaf)
+            then = ABSENT.get(leaf, _MISSING) if then is _MISSING else then
+            if is_resumable(leaf):
+                if now is not _MISSING:
+                    OmegaConf.update(merged, leaf, now, force_add=True)
+            elif now != then:
+                shown = "(absent)" if then is _MISSING else repr(then)
+                conflicts.append(f"{leaf}={now!r} (the run was trained with {shown})")
+    if conflicts:
+        raise CheckpointError(
+            f"cannot resume {run_dir} with other values: {'; '.join(conflicts)}. Only "
+            f"{', '.join(RESUMABLE[1:])} may change when resuming; start a new run to train "
+            "with other values"
+        )
+    merged.resume = str(run_dir)
+    return merged, checkpoint
+
+
+def _touched(overrides: Iterable[str], groups: set[str]) -> list[str]:
+    """The dotted config keys the overrides set (a group's package for a group override)."""
+    keys = []
+    for override in OverridesParser.create().parse_overrides(list(overrides)):
+        name = override.key_or_group
+        if name.startswith("hydra") or name == "resume":
+            continue
+        keys.append(name.replace("/", ".") if name in groups else name)
+    return keys
+
+
+def _get(tree: Any, key: str) -> Any:
+    for part in key.split("."):
+        if not isinstance(tree, dict) or part not in tree:
+            return _MISSING
+        tree = tree[part]
+    return tree
+
+
+def _leaves(tree: Any, prefix: str) -> Iterator[str]:
+    if tree is _MISSING:
+        return
+    if isinstance(tree, dict) and tree:
+        for k, v in tree.items():
+            yield from _leaves(v, f"{prefix}.{k}")
+    else:
+        yield prefix
