@@ -206,7 +206,7 @@ def test_a_non_finite_update_stops_training_and_keeps_the_last_good_checkpoint(t
 
     def poisoned(batch):
         metrics = update(batch)
-        if experiment.iteration == 3:
+        if experiment.iteration == 2:  # the third update (the count rises after it)
             with torch.no_grad():
                 next(experiment.agent.actor.parameters()).fill_(float("nan"))
         return metrics

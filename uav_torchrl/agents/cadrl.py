@@ -17,6 +17,7 @@ from torch import nn
 from torchrl.envs import EnvBase
 from torchrl.objectives import ClipPPOLoss, ValueEstimators
 
+from uav_torchrl.agents.base import Agent
 from uav_torchrl.envs import keys as K
 from uav_torchrl.errors import check_choice, check_number, check_widths, config_scope
 from uav_torchrl.modules import SensorScorer, make_actor, make_critic
@@ -173,7 +174,7 @@ class PPOUpdate:
         self.optimizer.load_state_dict(state["optimizer"])
 
 
-class CADRL(nn.Module):
+class CADRL(Agent):
     """The compound-action agent: actor (shared trunk, one head per action leaf), critic and an
     update rule built by ``loss`` (a partial of :class:`TRPOUpdate` or :class:`PPOUpdate`).
 

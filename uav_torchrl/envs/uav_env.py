@@ -29,6 +29,8 @@ from uav_torchrl.envs import keys as K
 from uav_torchrl.envs.config import UAVEnvConfig
 from uav_torchrl.envs.tasks import Task, check_tasks, default_task
 
+_TASK_FIELDS = ("positions", "mask", "sample_rate", "solar_prob")
+
 
 class UAVDataCollectionEnv(EnvBase):
     """Batched TorchRL env of a solar-powered UAV collecting status updates (SPEC section 1).
@@ -311,28 +313,48 @@ class UAVDataCollectionEnv(EnvBase):
         return TensorDict._new_unsafe(entries, batch_size=self.batch_size, device=self.device)
 
     def get_state(self) -> dict[str, Tensor]:
-        """A copy of the batch's in-flight state (every slot variable of every env), so that a
-        checkpoint taken mid-episode resumes it (:meth:`set_state`)."""
+        """A copy of the batch's in-flight state (every slot variable of every env, the tasks in
+        play and the pending ones), so that a checkpoint taken mid-episode resumes it
+        (:meth:`set_state`)."""
         if self._state is None:
             raise RuntimeError("the env has no state before its first reset")
-        return {k: v.clone() for k, v in self._state.items()}
+        state = {k: v.clone() for k, v in self._state.items()}
+        for prefix, tasks in (("task", self._tasks), ("pending_task", self._next_tasks)):
+            for field in _TASK_FIELDS:
+                state[f"{prefix}.{field}"] = getattr(tasks, field).clone()
+        return state
 
     def set_state(self, state: dict[str, Tensor]) -> None:
         """Restores :meth:`get_state`'s value; a state of another env (other keys, shapes or
-        dtypes) is a ``ValueError`` naming the entry."""
+        dtypes) is a ``ValueError`` naming the entry. A state without the tasks (written before
+        they were part of it) keeps the env's tasks."""
         if self._state is None:
             self.reset()
-        if set(state) != set(self._state):
+        slots = {k: v for k, v in state.items() if "." not in k}
+        if set(slots) != set(self._state):
             raise ValueError(
-                f"env state keys {sorted(state)} do not match this env's {sorted(self._state)}"
+                f"env state keys {sorted(slots)} do not match this env's {sorted(self._state)}"
             )
-        for k, v in self._state.items():
-            if state[k].shape != v.shape or state[k].dtype != v.dtype:
+        tasks = {k: v for k, v in state.items() if "." in k}
+        expected = {f"{p}.{f}" for p in ("task", "pending_task") for f in _TASK_FIELDS}
+        if tasks and set(tasks) != expected:
+            raise ValueError(f"env state task keys {sorted(tasks)}: expected {sorted(expected)}")
+        current = {**self._state, **(self.get_state() if tasks else {})}
+        for k, v in state.items():
+            if v.shape != current[k].shape or v.dtype != current[k].dtype:
                 raise ValueError(
-                    f"env state {k!r}: {tuple(state[k].shape)} {state[k].dtype} does not fit "
-                    f"this env's {tuple(v.shape)} {v.dtype}"
+                    f"env state {k!r}: {tuple(v.shape)} {v.dtype} does not fit "
+                    f"this env's {tuple(current[k].shape)} {current[k].dtype}"
                 )
-        self._state = {k: v.to(self.device).clone() for k, v in state.items()}
+        if tasks:
+            def task(prefix: str) -> Task:
+                fields = {f: tasks[f"{prefix}.{f}"].to(self.device) for f in _TASK_FIELDS}
+                return Task(**fields, batch_size=[self.num_envs])
+
+            self._next_tasks = task("task")
+            self._apply_tasks(torch.ones(self.num_envs, dtype=torch.bool, device=self.device))
+            self._next_tasks = task("pending_task")
+        self._state = {k: v.to(self.device).clone() for k, v in slots.items()}
 
     def get_rng_state(self) -> Tensor:
         """The state of the env's generator (for checkpoints)."""

@@ -11,6 +11,7 @@ from uav_torchrl.objectives.functional import (
     fisher_vector_product,
     flat_grad,
     get_flat_params,
+    natural_step,
     set_flat_params,
 )
 from uav_torchrl.objectives.heads import head_entropies, head_kls, head_log_probs, policy_heads
@@ -31,6 +32,7 @@ __all__ = [
     "head_entropies",
     "head_kls",
     "head_log_probs",
+    "natural_step",
     "policy_heads",
     "set_flat_params",
 ]

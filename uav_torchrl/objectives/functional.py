@@ -205,6 +205,25 @@ def conjugate_gradient(
     return CGResult(x, x @ b - x @ r)
 
 
+def natural_step(
+    fvp: Callable[[Tensor], Tensor],
+    g: Tensor,
+    max_kl: float,
+    cg_iters: int,
+    quadratic: Callable[[Tensor], Tensor] | None = None,
+) -> Tensor | None:
+    """The trust-region step ``beta s`` of TRPO (Schulman et al. 2015, appendix C): ``s`` solves
+    ``A s = g`` by conjugate gradient (``A = fvp``, the damped Fisher) and ``beta`` makes the
+    quadratic KL ``1/2 beta^2 q(s)`` equal ``max_kl``; ``q(s)`` is ``s^T A s`` from CG's own
+    products, or ``quadratic(s)`` (e.g. the largest per-head quadratic). None when the
+    curvature is not positive and finite."""
+    s, s_a_s = conjugate_gradient(fvp, g, cg_iters)
+    q = 0.5 * (s_a_s if quadratic is None else quadratic(s))
+    if not (q > 0 and q.isfinite()):
+        return None
+    return torch.sqrt(max_kl / q) * s
+
+
 class LineSearchResult(NamedTuple):
     """Outcome of :func:`backtracking_line_search`: the accepted parameters (the start when not
     accepted), the objective there, the number of halvings tried and whether a step was taken."""

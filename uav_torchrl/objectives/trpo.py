@@ -38,10 +38,10 @@ from uav_torchrl.objectives.functional import (
     HessianFisher,
     LineSearchResult,
     backtracking_line_search,
-    conjugate_gradient,
     explained_variance,
     flat_grad,
     get_flat_params,
+    natural_step,
     set_flat_params,
 )
 from uav_torchrl.objectives.heads import head_entropies, head_groups, head_kls, head_log_probs
@@ -457,11 +457,9 @@ class TRPOLoss(LossModule):
         f0, g = value.item(), flat_grad(value, params)
         if not (g.any() and g.isfinite().all()):
             return None
-        s, quadratic = conjugate_gradient(self._fisher(td, start), g, self.cg_iters)
-        quadratic = 0.5 * quadratic
-        if not (quadratic > 0 and quadratic.isfinite()):
+        step = natural_step(self._fisher(td, start), g, self.max_kl, self.cg_iters)
+        if step is None:
             return None
-        step = torch.sqrt(self.max_kl / quadratic) * s
         x0 = get_flat_params(params)
         last: list[Ended] = []
 
@@ -489,14 +487,12 @@ class TRPOLoss(LossModule):
         the heads' quadratic KLs (each ``F_h + damping I``, ``F = sum_h F_h``) is ``max_kl``.
         None when the curvature is not positive and finite."""
         fvp = self._fisher(td, old)
-        s, quadratic = conjugate_gradient(fvp, g, self.cg_iters)
-        if self.kl_constraint == "joint":
-            quadratic = 0.5 * quadratic
-        else:
-            quadratic = 0.5 * max(fvp.quadratics(s).values())
-        if not (quadratic > 0 and quadratic.isfinite()):
-            return None
-        return torch.sqrt(self.max_kl / quadratic) * s
+        per_head = None if self.kl_constraint == "joint" else self._largest_quadratic(fvp)
+        return natural_step(fvp, g, self.max_kl, self.cg_iters, per_head)
+
+    @staticmethod
+    def _largest_quadratic(fvp: GaussNewtonFisher | HessianFisher) -> Callable[[Tensor], Tensor]:
+        return lambda s: max(fvp.quadratics(s).values())
 
     def _feasible(self, kls: dict[str, Tensor]) -> bool:
         means = [kl.mean() for kl in kls.values()]

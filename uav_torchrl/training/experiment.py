@@ -41,7 +41,7 @@ from uav_torchrl.training.checkpoint import (
     save_checkpoint,
     set_rng_state,
 )
-from uav_torchrl.training.evaluation import evaluate_policy, evaluation_report
+from uav_torchrl.training.evaluation import evaluation_report
 from uav_torchrl.training.logging import MetricsLogger, make_backend, read_rows
 from uav_torchrl.training.resume import ABSENT, RESUMABLE, checkpoint_path
 
@@ -69,6 +69,8 @@ class Experiment:
         self.ckpt_path = checkpoint_path(self.run_dir)
         self.iteration, self.frames = 0, 0
         self.stopped_by: int | None = None  # the signal that stopped the run
+        # seconds spent collecting and in the agent's updates since the last logged iteration
+        self._time = {"collect": 0.0, "update": 0.0}
         self._setup()
 
     # -- set-up -----------------------------------------------------------------------------------
@@ -81,6 +83,7 @@ class Experiment:
         self._stagger = self._stagger_groups()
         with config_scope("agent"):
             self.agent = instantiate(self.cfg.agent, env=self.env, device=self.cfg.device)
+        self.agent.setup_evaluation(self.eval_env)
         if checkpoint is not None:
             self._restore_progress(checkpoint)
         self.run_dir.mkdir(parents=True, exist_ok=True)
@@ -216,13 +219,16 @@ class Experiment:
         t = self.cfg.trainer
         bar = tqdm(total=t.total_frames, initial=self.frames, disable=not t.get("progress", True),
                    unit="frames", dynamic_ncols=True)  # fmt: skip
+        self._time["since"] = time.perf_counter()
         start = time.perf_counter()
         try:
             with self._stop_signals():
                 for batch in self.collector if self.frames < t.total_frames else ():
-                    self._iterate(batch, start, bar)
-                    if self.stopped_by is not None or self.frames >= t.total_frames:
+                    self._time["collect"] += time.perf_counter() - self._time.pop("since")
+                    done = self._consume(batch, start, bar)
+                    if done and (self.stopped_by is not None or self.frames >= t.total_frames):
                         break
+                    self._time["since"] = time.perf_counter()
             bar.close()
             if self._good_iteration != self.iteration:
                 self._checkpoint()
@@ -232,27 +238,36 @@ class Experiment:
             self.collector.shutdown()
             self.logger.close()
 
-    def _iterate(self, batch: TensorDictBase, start: float, bar: tqdm) -> None:
-        """One iteration on a collected batch: update → check → log → evaluate → checkpoint."""
+    def _consume(self, batch: TensorDictBase, start: float, bar: tqdm) -> bool:
+        """Gives a collected batch to the agent; when that completes an iteration: check →
+        evaluate → log → checkpoint. Returns whether an iteration was completed."""
         t = self.cfg.trainer
-        self.iteration += 1
         self.frames += batch.numel()
-        since_start = self.iteration - 1 - self._start_iteration
+        since_start = self.iteration - self._start_iteration
         if since_start < len(self._stagger):
             self.collector.reset(index=self._stagger[since_start])
-        metrics = {**self._train_metrics(batch), **self.agent.update(batch)}
+        tick = time.perf_counter()
+        update = self.agent.update(batch)
+        self._time["update"] += time.perf_counter() - tick
+        bar.update(batch.numel())
+        if update is None:  # the agent needs more batches for this iteration
+            return False
+        self.iteration += 1
+        metrics = {**self._train_metrics(batch), **update}
         self._check_finite(metrics)
         if self.iteration % t.eval_interval == 0:
             metrics.update(self._evaluate(prefix="eval/"))
         metrics["time/elapsed"] = time.perf_counter() - start
         metrics["time/fps"] = self.frames / max(metrics["time/elapsed"], 1e-9)
+        for part in ("collect", "update"):
+            metrics[f"time/{part}"], self._time[part] = self._time[part], 0.0
         self.logger.log(self.frames, self.iteration, metrics)
-        bar.update(batch.numel())
         shown = {k.split("/")[1]: f"{metrics[k]:.3g}" for k in ("train/return", "eval/cost")
                  if k in metrics}  # fmt: skip
         bar.set_postfix(shown)
         if self.stopped_by is not None or self.iteration % t.checkpoint_interval == 0:
             self._checkpoint()
+        return True
 
     def _check_finite(self, metrics: dict[str, float]) -> None:
         """Stops the run before anything of a non-finite update is logged or checkpointed."""
@@ -297,8 +312,7 @@ class Experiment:
         return {f"{prefix}{name}": s["mean"] for name, s in stats.items()}
 
     def _evaluation_stats(self) -> dict[str, dict[str, float]]:
-        return evaluate_policy(self.eval_env, self.agent.policy, self.cfg.trainer.eval_episodes,
-                               self.eval_env.max_episode_steps, deterministic=True)  # fmt: skip
+        return self.agent.evaluate(self.eval_env, self.cfg.trainer.eval_episodes)
 
     def _final_report(self) -> dict[str, Any]:
         self.eval_env.set_seed(self.cfg.seed + 1)
