@@ -5,6 +5,8 @@ Importing the package registers the gymnasium id ``uav_torchrl/UAVDataCollection
 
 import gymnasium
 
+from uav_torchrl import cli  # noqa: F401 - registers the config resolvers before any composition
+
 __version__ = "0.1.0"
 
 if "uav_torchrl/UAVDataCollection-v0" not in gymnasium.registry:

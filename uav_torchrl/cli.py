@@ -12,6 +12,8 @@ Resolvers (registered on import, before Hydra composes a config):
   gets one flat folder).
 - ``${uav_groups:GROUP,...}``: the options of each config group with their one-line summaries
   (an entry point's ``--help`` lists its own groups only).
+- ``${uav_mul:A,B,...}``, ``${uav_sum:A,B,...}``: products and sums of ints (an agent's budget
+  in its own units, e.g. meta-iterations, as trainer frames).
 """
 
 from __future__ import annotations
@@ -63,6 +65,8 @@ def _register_resolvers() -> None:
         "uav_output_subdir": lambda resume: None if resume else ".hydra",
         "uav_flat": lambda text: str(text).replace("/", "-"),
         "uav_groups": _groups_help,
+        "uav_mul": lambda *xs: functools.reduce(lambda a, b: a * b, (int(x) for x in xs), 1),
+        "uav_sum": lambda *xs: sum(int(x) for x in xs),
     }
     for name, fn in resolvers.items():
         if not OmegaConf.has_resolver(name):

@@ -18,6 +18,7 @@ from hydra.core.hydra_config import HydraConfig
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
+from uav_torchrl.agents.base import Agent
 from uav_torchrl.cli import entry_point
 from uav_torchrl.errors import config_scope
 from uav_torchrl.training.checkpoint import CheckpointError, config_mismatch, load_checkpoint
@@ -28,22 +29,20 @@ from uav_torchrl.utils import tune_allocator
 log = logging.getLogger("uav_torchrl.evaluate")
 
 
-def build_policy(cfg: DictConfig, env_overrides: list[str]):
-    """``(env, policy, name)``: a heuristic from ``cfg.policy``, or the agent of
-    ``cfg.checkpoint`` on its training env with ``env_overrides`` (``env.key=value``) applied."""
-    num_envs = min(cfg.eval.episodes, cfg.eval.num_envs)
-    if not cfg.get("checkpoint"):
-        with config_scope("env"):
-            env = instantiate(cfg.env, batch_size=[num_envs], seed=cfg.seed, device=cfg.device)
-        return env, instantiate(cfg.policy, env=env), None
-    path = checkpoint_path(Path(cfg.checkpoint))
+def load_agent(checkpoint: Path, env_overrides: list[str], device: str,
+               seed: int = 0) -> tuple[Agent, DictConfig, dict]:  # fmt: skip
+    """The agent of a train run's checkpoint (``RUN_DIR`` or its ``checkpoints/last.pt``), built
+    from the run's own config on its env with ``env_overrides`` (``env.key=value``) applied;
+    returns it with that env config and the checkpoint. A checkpoint that does not fit the
+    changed env is a :class:`CheckpointError` naming what changed."""
+    path = checkpoint_path(checkpoint)
     payload = load_checkpoint(path)
     saved = OmegaConf.create(payload["config"])
     env_cfg = OmegaConf.merge(saved.env, OmegaConf.from_dotlist(
         [o.removeprefix("env.") for o in env_overrides if o.startswith("env.")]))  # fmt: skip
-    with config_scope("env"):
-        env = instantiate(env_cfg, batch_size=[num_envs], seed=cfg.seed, device=cfg.device)
-    agent = instantiate(saved.agent, env=env, device=cfg.device)
+    with config_scope("env"):  # the agent's own layout (an MLCADRL agent needs its I x K envs)
+        env = instantiate(env_cfg, batch_size=[saved.trainer.num_envs], seed=seed, device=device)
+    agent = instantiate(saved.agent, env=env, device=device)
     try:
         agent.load_checkpoint_state(payload["agent"])
     except (RuntimeError, KeyError) as err:
@@ -56,7 +55,22 @@ def build_policy(cfg: DictConfig, env_overrides: list[str]):
             "env.max_sensors, or env.n_sensors when that is null: a checkpoint runs tasks with "
             "up to that many sensors)"
         ) from err
-    return env, agent.policy, payload.get("name", "agent")
+    return agent, env_cfg, payload
+
+
+def build_policy(cfg: DictConfig, env_overrides: list[str]):
+    """``(env, policy, name)``: a heuristic from ``cfg.policy``, or the actor of
+    ``cfg.checkpoint`` (for MLCADRL the unadapted meta-policy: ``meta_test`` adapts it) on its
+    training env with ``env_overrides`` applied."""
+    num_envs = min(cfg.eval.episodes, cfg.eval.num_envs)
+    if not cfg.get("checkpoint"):
+        with config_scope("env"):
+            env = instantiate(cfg.env, batch_size=[num_envs], seed=cfg.seed, device=cfg.device)
+        return env, instantiate(cfg.policy, env=env), None
+    agent, env_cfg, payload = load_agent(Path(cfg.checkpoint), env_overrides, cfg.device,
+                                         cfg.seed)  # fmt: skip
+    env = instantiate(env_cfg, batch_size=[num_envs], seed=cfg.seed, device=cfg.device)
+    return env, agent.actor, payload.get("name", "agent")
 
 
 def run(cfg: DictConfig, policy_name: str, output_dir: Path,

@@ -32,6 +32,12 @@ class Agent(nn.Module):
     def policy(self) -> nn.Module:
         raise NotImplementedError
 
+    @property
+    def batches_per_iteration(self) -> int:
+        """Collected batches an iteration consumes (1 for on-policy updates; an MLCADRL
+        meta-iteration's phases)."""
+        return 1
+
     def update(self, batch: TensorDictBase) -> dict[str, float] | None:
         """Consumes one collected batch ``[num_envs, frames_per_batch / num_envs]``; returns
         the iteration's metrics (``loss/...``, ``train/...``, ``time/...``) when the batch

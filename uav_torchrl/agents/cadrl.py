@@ -34,6 +34,34 @@ def _normalized(advantage: torch.Tensor) -> torch.Tensor:
     return (advantage - advantage.mean()) / (advantage.std() + 1e-8)
 
 
+def fit_critic(net: nn.Module, optimizer: torch.optim.Optimizer, inputs: torch.Tensor,
+               target: torch.Tensor, epochs: int, minibatch_size: int,
+               coef: float = 1.0) -> dict[str, float]:  # fmt: skip
+    """Regresses ``net(inputs) [N, 1]`` on ``target [N, 1]``: ``epochs`` passes of Adam over
+    minibatches (paper: J = 64), one shuffle an epoch with the minibatches as its slices.
+    Returns ``loss/critic`` (the mean minibatch loss) and ``loss/explained_variance``.
+
+    The steps index plain tensors and call the network directly: the tensordict round trip
+    cost as much as the step's arithmetic at 64 rows."""
+    losses = []
+    for _ in range(epochs):
+        order = torch.randperm(inputs.shape[0], device=inputs.device)
+        shuffled = zip(inputs[order].split(minibatch_size), target[order].split(minibatch_size),
+                       strict=True)  # fmt: skip
+        for x, y in shuffled:
+            loss = coef * F.mse_loss(net(x), y)
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            optimizer.step()
+            losses.append(loss.detach())
+    with torch.no_grad():
+        values = net(inputs)
+    return {
+        "loss/critic": torch.stack(losses).mean().item(),
+        "loss/explained_variance": float(explained_variance(values, target)),
+    }
+
+
 class TRPOUpdate:
     """One TRPO iteration on an on-policy batch ``[B, T]`` (Schulman et al., 2015): GAE, the
     natural-gradient actor step with a KL line search, then ``critic_epochs`` of Adam on the
@@ -82,29 +110,10 @@ class TRPOUpdate:
         return metrics
 
     def _fit_critic(self, flat: TensorDictBase) -> dict[str, float]:
-        # The minibatch steps index plain tensors and call the critic's network directly: the
-        # tensordict round trip cost as much as the step's arithmetic at 64 rows.
         (key,) = self.critic.in_keys
-        net, coef = self.critic.module, self.loss.critic_coef
         inputs, target = flat.get(key), flat.get("value_target").reshape(-1, 1)
-        losses = []
-        for _ in range(self.critic_epochs):  # one shuffle an epoch, minibatches are its slices
-            order = torch.randperm(flat.numel(), device=flat.device)
-            shuffled = zip(inputs[order].split(self.minibatch_size),
-                           target[order].split(self.minibatch_size), strict=True)  # fmt: skip
-            for x, y in shuffled:
-                loss = coef * F.mse_loss(net(x), y)
-                self.optimizer.zero_grad(set_to_none=True)
-                loss.backward()
-                self.optimizer.step()
-                losses.append(loss.detach())
-        with torch.no_grad():
-            values = net(inputs)
-        ev = explained_variance(values, target)
-        return {
-            "loss/critic": torch.stack(losses).mean().item(),
-            "loss/explained_variance": float(ev),
-        }
+        return fit_critic(self.critic.module, self.optimizer, inputs, target,
+                          self.critic_epochs, self.minibatch_size, self.loss.critic_coef)  # fmt: skip
 
     def state_dict(self) -> dict[str, Any]:
         return {"critic_optimizer": self.optimizer.state_dict()}

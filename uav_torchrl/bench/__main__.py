@@ -1,13 +1,16 @@
 """``python -m uav_torchrl.bench env [--batch-sizes ...] [--kernels ...] [--seconds S]
-[--write FILE]``.
+[--write FILE]`` or ``python -m uav_torchrl.bench meta [--json PATH] [--write FILE]``.
 
-Prints a markdown table of env-steps/s and, with ``--write``, replaces the section between
-``<!-- bench:env:start -->`` and ``<!-- bench:env:end -->`` of FILE with it.
+``env`` prints a markdown table of env-steps/s, ``meta`` MLCADRL's cost per meta-iteration
+(:mod:`uav_torchrl.bench.meta`); ``--write`` replaces the section between
+``<!-- bench:<what>:start -->`` and ``<!-- bench:<what>:end -->`` of FILE with it, ``--json``
+writes the measurements.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import platform
 import shlex
 import sys
@@ -16,6 +19,7 @@ from pathlib import Path
 
 import torch
 
+from uav_torchrl.bench import meta
 from uav_torchrl.bench.env_throughput import run
 from uav_torchrl.utils import tune_allocator
 
@@ -72,19 +76,24 @@ def markdown(results: dict, command: str, tuned: bool, target_batch: int = 4096)
     return "\n".join(lines)
 
 
-def write_section(path: Path, section: str) -> None:
+def write_section(path: Path, section: str, what: str = "env",
+                  title: str = "Env throughput") -> None:  # fmt: skip
+    """Replaces ``what``'s marked section of ``path`` (or appends it under ``title``)."""
+    start, end = f"<!-- bench:{what}:start -->", f"<!-- bench:{what}:end -->"
+    if not section.startswith(start):
+        section = f"{start}\n{section}\n{end}"
     text = path.read_text() if path.exists() else "# Benchmarks\n"
-    if START in text and END in text:
-        head, rest = text.split(START, 1)
-        text = head + section + rest.split(END, 1)[1]
+    if start in text and end in text:
+        head, rest = text.split(start, 1)
+        text = head + section + rest.split(end, 1)[1]
     else:
-        text = text.rstrip() + "\n\n## Env throughput\n\n" + section + "\n"
+        text = text.rstrip() + f"\n\n## {title}\n\n" + section + "\n"
     path.write_text(text)
 
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="python -m uav_torchrl.bench")
-    parser.add_argument("what", choices=["env"], help="what to benchmark")
+    parser.add_argument("what", choices=["env", "meta"], help="what to benchmark")
     parser.add_argument("--batch-sizes", type=int, nargs="+", default=[1, 64, 1024, 4096, 16384])
     parser.add_argument("--seconds", type=float, default=3.0, help="time per measurement")
     parser.add_argument("--device", default="cpu")
@@ -92,13 +101,24 @@ def main(argv: list[str] | None = None) -> None:
                         choices=["torch", "cpp"],
                         help="env kernels to measure (cpp only on --device cpu)")  # fmt: skip
     parser.add_argument("--write", type=Path, help="markdown file whose bench section to update")
+    parser.add_argument("--json", type=Path, help="meta: write the measurements as JSON")
+    parser.add_argument("--repeats", type=int, default=3, help="meta: repeats (medians)")
     args = parser.parse_args(argv)
     tuned = tune_allocator()
+    command = "python -m uav_torchrl.bench " + shlex.join(sys.argv[1:] if argv is None else argv)
+    if args.what == "meta":
+        results = meta.run(repeats=args.repeats, device=args.device)
+        section = meta.markdown(results, command, f"{date.today().isoformat()}, {machine()}")
+        print(section)
+        if args.json:
+            args.json.write_text(json.dumps(results, indent=2))
+        if args.write:
+            write_section(args.write, section, "meta", "MLCADRL meta-iteration")
+        return
     kernels = tuple(k for k in args.kernels if k == "torch" or args.device == "cpu")
     if not kernels:
         parser.error(f"--kernels {' '.join(args.kernels)}: kernel=cpp runs on the CPU only")
     results = run(args.batch_sizes, args.seconds, args.device, kernels)
-    command = "python -m uav_torchrl.bench " + shlex.join(sys.argv[1:] if argv is None else argv)
     section = markdown(results, command, tuned)
     print(section)
     if args.write:

@@ -3,6 +3,7 @@ defaults:
   - agent: cadrl
   - env: uav
   - trainer: default
+  - optional budget: ${agent}_${trainer}   # an agent's own budget for a trainer preset (budget/<agent>_<trainer>.yaml)
   - logger: wandb
   - override hydra/job_logging: uav
   - _self_

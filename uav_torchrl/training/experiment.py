@@ -83,6 +83,11 @@ class Experiment:
         self._stagger = self._stagger_groups()
         with config_scope("agent"):
             self.agent = instantiate(self.cfg.agent, env=self.env, device=self.cfg.device)
+        per_iteration = self.cfg.trainer.frames_per_batch * self.agent.batches_per_iteration
+        if self.agent.batches_per_iteration > 1 and self.cfg.trainer.total_frames % per_iteration:
+            raise ConfigError("trainer.total_frames", self.cfg.trainer.total_frames,
+                              f"a multiple of the {per_iteration} frames of one iteration of "
+                              "this agent")  # fmt: skip
         self.agent.setup_evaluation(self.eval_env)
         if checkpoint is not None:
             self._restore_progress(checkpoint)

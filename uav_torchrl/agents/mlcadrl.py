@@ -1,0 +1,259 @@
+"""MLCADRL (paper IV-B.2, Algorithm 2): MAML over tasks around CADRL's actor.
+
+A meta-iteration is ``inner_steps + 1`` collected batches (phases) of the same ``I`` tasks, each
+task on ``K`` envs of one batched env: the pre-adaptation phase with the meta-parameters
+``theta``, an inner REINFORCE step per task, ..., the post-adaptation phase with the adapted
+parameters ``theta_i``, then the outer TRPO step (:class:`~uav_torchrl.meta.MetaTRPO`). The
+trainer's collector runs the phases; :meth:`MLCADRL.update` returns None until the last phase of
+an iteration. The next iteration's tasks are set while the second-to-last phase is consumed:
+the collector resets the envs at the end of each batch, before the agent sees it, so a task set
+then is in play one batch later.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import torch
+from tensordict import TensorDictBase
+from torch import nn
+from torchrl.envs import EnvBase
+
+from uav_torchrl.agents.base import Agent
+from uav_torchrl.agents.cadrl import CADRL, fit_critic
+from uav_torchrl.envs import Task, TaskSampler, UAVDataCollectionEnv, UAVEnvConfig
+from uav_torchrl.envs import keys as K
+from uav_torchrl.errors import ConfigError, check_bool, check_choice, check_number, config_scope
+from uav_torchrl.meta import MAML, Adaptation, Batch, MetaTRPO, TaskPolicy
+from uav_torchrl.meta.adaptation import adaptation_curve, per_env, phase_batch
+from uav_torchrl.modules import make_critic
+
+
+class MLCADRL(Agent):
+    """The meta-learning agent (``agent=mlcadrl``).
+
+    Args:
+        env: the training env, ``I K`` envs (``trainer.num_envs``), padded to the largest task.
+        actor, critic: CADRL's actor and critic options (the critic is the baseline of
+            ``baseline=critic``).
+        tasks: the meta-training task distribution: ``n_min``, ``n_max`` (sensor counts,
+            uniform), optional ``sample_rate_range`` and ``solar_prob_range``, ``seed`` (SPEC 1.6).
+        test_tasks: held-out tasks: ``count``, ``seed`` (their own stream), and the same range
+            keys as ``tasks`` (default: the training distribution).
+        tasks_per_iteration: ``I`` (paper 15). trajectories: ``K`` per task and phase (paper 5).
+        alpha, inner_steps, first_order, vectorize: :class:`~uav_torchrl.meta.MAML`'s options.
+        baseline: ``linear`` (MAML's feature baseline, fitted per task on its own trajectories)
+            or ``critic`` (a shared ``ValueOperator`` regressed on every phase's GAE targets).
+        normalize_advantage: standardise advantages over each task's rows.
+        gamma, lmbda: GAE.
+        outer: :class:`~uav_torchrl.meta.MetaTRPO`'s options.
+        critic_lr, critic_epochs, minibatch_size: the critic's regression (``baseline=critic``).
+        device: where the networks live.
+    """
+
+    def __init__(
+        self, env: EnvBase, *, actor: dict | None = None, critic: dict | None = None,
+        tasks: dict | None = None, test_tasks: dict | None = None, tasks_per_iteration: int = 15,
+        trajectories: int = 5, alpha: float = 0.1, inner_steps: int = 1,
+        first_order: bool = False, vectorize: bool = True, baseline: str = "linear",
+        normalize_advantage: bool = True, gamma: float = 0.99, lmbda: float = 0.95,
+        outer: dict | None = None, critic_lr: float = 1e-3, critic_epochs: int = 3,
+        minibatch_size: int = 64, device: str | torch.device = "cpu",
+    ) -> None:  # fmt: skip
+        super().__init__()
+        if not isinstance(env, UAVDataCollectionEnv):
+            raise ValueError("agent=mlcadrl needs the UAV env (env=uav): its tasks are layouts")
+        check_number("tasks_per_iteration", tasks_per_iteration, 1, integer=True)
+        check_number("trajectories", trajectories, 1, integer=True)
+        check_choice("baseline", baseline, ("linear", "critic"))
+        check_bool("normalize_advantage", normalize_advantage)
+        for name, value in (("gamma", gamma), ("lmbda", lmbda)):
+            check_number(name, value, 0.0, 1.0)
+        if env.num_envs != tasks_per_iteration * trajectories:
+            raise ConfigError("trainer.num_envs", env.num_envs,
+                              f"tasks_per_iteration x trajectories = "
+                              f"{tasks_per_iteration * trajectories}")  # fmt: skip
+        self.n_tasks, self.trajectories, self.baseline = tasks_per_iteration, trajectories, baseline
+        self.gamma, self.lmbda, self.normalize = gamma, lmbda, normalize_advantage
+        object.__setattr__(self, "env", env)  # a reference, not a submodule of the agent
+        obs_dim = env.observation_spec[K.OBSERVATION].shape[-1]
+        with config_scope("actor"):  # CADRL's actor; the per-sensor schedule head by default
+            options = {"schedule_head": "auto", **(actor or {})}
+            actor_module = CADRL._make_actor(env, obs_dim, K.SCHEDULE_MASK, options, device)
+        self.maml = MAML(actor_module, alpha=alpha, inner_steps=inner_steps,
+                         first_order=first_order, vectorize=vectorize)  # fmt: skip
+        self.maml.set_phase_rows(env.num_envs * env.max_episode_steps)
+        with config_scope("outer"):
+            self.outer = MetaTRPO(**(outer or {}))
+        with config_scope("critic"):
+            self.critic = make_critic(obs_dim, device=device, **(critic or {}))
+        check_number("critic_lr", critic_lr, 0.0, low_open=True, high_open=True)
+        self.critic_optimizer = torch.optim.Adam(self.critic.parameters(), lr=critic_lr)
+        self.critic_epochs, self.minibatch_size = critic_epochs, minibatch_size
+        with config_scope("tasks"):
+            self.sampler = task_sampler(env.config, tasks or {})
+        with config_scope("test_tasks"):
+            test = dict(test_tasks or {})
+            count = test.pop("count", 10)
+            check_number("count", count, 1, integer=True)
+            ranges = {k: v for k, v in (tasks or {}).items() if k != "seed"}
+            self.test_tasks = task_sampler(env.config, {**ranges, **test}).sample(count)
+        env.set_tasks(per_env(self.sampler.sample(self.n_tasks), trajectories))
+        # the collection policy shares the actor: not a submodule, so the state holds it once
+        object.__setattr__(self, "_policy", TaskPolicy(self.maml.task_actor,
+                                                       self.maml.expand(self.n_tasks)))  # fmt: skip
+        self._adapt_envs: dict[int, UAVDataCollectionEnv] = {}
+        self._start_iteration()
+
+    # -- the trainer's protocol ---------------------------------------------------------------
+    @property
+    def policy(self) -> nn.Module:
+        return self._policy
+
+    @property
+    def batches_per_iteration(self) -> int:
+        return self.maml.inner_steps + 1
+
+    @property
+    def actor(self) -> nn.Module:
+        """The meta-policy's actor (its parameters are ``theta``)."""
+        return self.maml.actor
+
+    def update(self, batch: TensorDictBase) -> dict[str, float] | None:
+        """Consumes one phase ``[I K, T]``: an inner step, or (the last phase) the outer step."""
+        tick = time.perf_counter()
+        if self._phase:
+            self._times["sample_adapted"] += tick - self._last_update
+        phase, batch_ = self._phase, self._phase_batch(batch)
+        if phase < self.maml.inner_steps:
+            self._inner(batch_)
+            self._times["inner"] += time.perf_counter() - tick
+            self._last_update = time.perf_counter()
+            return None
+        metrics = {f"loss/{k}": v for k, v in self.outer.step(
+            self.maml, self._adaptation, self._batches, batch_).items()}  # fmt: skip
+        metrics.update(self._fit_critic())
+        self._times["outer"] = time.perf_counter() - tick
+        metrics.update({
+            "train/cost_pre": self._costs[0], "train/cost_post": self._costs[-1],
+            "loss/inner": self._adaptation.losses[0].mean().item(),
+            **{f"time/{k}": v for k, v in self._times.items()},
+        })  # fmt: skip
+        self._start_iteration()
+        return metrics
+
+    def setup_evaluation(self, env: EnvBase) -> None:
+        """Puts the held-out tasks on the trainer's evaluation env, each on ``eval_episodes /
+        count`` envs (the heuristics the trainer compares with play the same episodes)."""
+        count = self.test_tasks.batch_size[0]
+        if env.batch_size[0] % count:
+            raise ConfigError("trainer.eval_episodes", env.batch_size[0],
+                              f"a multiple of agent.test_tasks.count={count}")  # fmt: skip
+        env.set_tasks(per_env(self.test_tasks, env.batch_size[0] // count))
+
+    def evaluate(self, env: EnvBase, episodes: int) -> dict[str, dict[str, float]]:
+        """The adapted policies on the held-out tasks of ``env`` (``inner_steps`` first-order
+        inner steps on ``K`` fresh trajectories each, the same trajectories at every
+        evaluation), with the unadapted meta-policy's cost as ``cost_unadapted``."""
+        curve = self.meta_test(env, self.maml.inner_steps)
+        stats = dict(curve[-1]["metrics"])
+        stats["cost_unadapted"] = curve[0]["metrics"]["cost"]
+        return stats
+
+    def meta_test(self, env: EnvBase, steps: int, tasks: Task | None = None) -> list[dict]:
+        """:func:`~uav_torchrl.meta.adaptation.adaptation_curve` on ``tasks`` (default: the
+        held-out tasks) with this agent's ``K`` and advantages; ``env`` plays the evaluation
+        episodes (from its current random state at every step ``k``)."""
+        tasks = self.test_tasks if tasks is None else tasks
+        count = tasks.batch_size[0]
+        if count not in self._adapt_envs:
+            self._adapt_envs[count] = UAVDataCollectionEnv(
+                self.env.config, batch_size=[count * self.trajectories], seed=0,
+                device=self.env.device, kernel=self.env.kernel,
+            )  # fmt: skip
+        return adaptation_curve(
+            self.maml, self._adapt_envs[count], env, tasks, trajectories=self.trajectories,
+            steps=steps, gamma=self.gamma, lmbda=self.lmbda, values=self._values(),
+            normalize=self.normalize,
+        )  # fmt: skip
+
+    def checkpoint_state(self) -> dict[str, Any]:
+        return {
+            "modules": self.state_dict(),  # the actor (theta) and the critic
+            "critic_optimizer": self.critic_optimizer.state_dict(),
+            "sampler": self.sampler.generator.get_state(),
+        }
+
+    def load_checkpoint_state(self, state: dict[str, Any]) -> None:
+        self.load_state_dict(state["modules"])
+        self.critic_optimizer.load_state_dict(state["critic_optimizer"])
+        self.sampler.generator.set_state(state["sampler"])
+        self._policy.set_params(self.maml.expand(self.n_tasks))
+
+    # -- phases -------------------------------------------------------------------------------
+    def _start_iteration(self) -> None:
+        self._phase, self._adaptation, self._batches = 0, Adaptation(), []
+        self._costs: list[float] = []
+        self._targets: list[tuple[TensorDictBase, torch.Tensor]] = []
+        self._times = {"inner": 0.0, "sample_adapted": 0.0, "outer": 0.0}
+        self._last_update = time.perf_counter()
+        self._policy.set_params(self.maml.expand(self.n_tasks))
+
+    def _phase_batch(self, batch: TensorDictBase) -> Batch:
+        steps = self.env.max_episode_steps
+        if batch.batch_size != (self.env.num_envs, steps):
+            raise ValueError(f"MLCADRL needs batches of one whole episode per env, "
+                             f"[{self.env.num_envs}, {steps}]: got {list(batch.batch_size)} "
+                             "(trainer.frames_per_batch = num_envs x env.horizon)")  # fmt: skip
+        out, targets, costs = phase_batch(batch, self.n_tasks, self.maml, gamma=self.gamma,
+                                          lmbda=self.lmbda, values=self._values(),
+                                          normalize=self.normalize)  # fmt: skip
+        self._costs.append(costs.mean().item())
+        if self.baseline == "critic":
+            self._targets.append((batch.get(K.OBSERVATION), targets))
+        return out
+
+    def _inner(self, batch: Batch) -> None:
+        start = self.maml.expand(self.n_tasks) if self._phase == 0 else self._adaptation.final
+        adapted = self.maml.inner_step(start, batch, self._adaptation,
+                                       keep_graph=not self.maml.first_order)  # fmt: skip
+        self._batches.append(batch)
+        self._policy.set_params(adapted)
+        if self._phase == self.maml.inner_steps - 1:  # in play after the post phase
+            self.env.set_tasks(per_env(self.sampler.sample(self.n_tasks), self.trajectories))
+        self._phase += 1
+
+    def _values(self):
+        if self.baseline == "linear":
+            return None
+        net = self.critic.module
+        return lambda observation: net(observation).squeeze(-1)
+
+    def _fit_critic(self) -> dict[str, float]:
+        if self.baseline != "critic":
+            return {}
+        inputs = torch.cat([o.reshape(-1, o.shape[-1]) for o, _ in self._targets])
+        target = torch.cat([t.reshape(-1, 1) for _, t in self._targets])
+        return fit_critic(self.critic.module, self.critic_optimizer, inputs, target,
+                          self.critic_epochs, self.minibatch_size)  # fmt: skip
+
+
+def task_sampler(config: UAVEnvConfig, options: dict) -> TaskSampler:
+    """A :class:`~uav_torchrl.envs.TaskSampler` from config options (``n_min``, ``n_max``,
+    ``sample_rate_range``, ``solar_prob_range``, ``seed``); ``n_max`` defaults to the padding
+    width ``config.n_max``."""
+    options = dict(options)
+    n_max = options.pop("n_max", config.n_max)
+    n_min = options.pop("n_min", 1)
+    seed = options.pop("seed", 0)
+    unknown = set(options) - {"sample_rate_range", "solar_prob_range"}
+    if unknown:
+        raise ConfigError(sorted(unknown)[0], options[sorted(unknown)[0]],
+                          "n_min, n_max, sample_rate_range, solar_prob_range, seed",
+                          "is not a task option")  # fmt: skip
+    if not isinstance(n_max, int) or n_max > config.n_max:
+        raise ConfigError("n_max", n_max, f"an int <= env.max_sensors ({config.n_max}): "
+                          "the networks are sized by the padded width")  # fmt: skip
+    ranges = {k: tuple(v) if v is not None else None for k, v in options.items()}
+    return TaskSampler(config, n_min, n_max, seed=seed, **ranges)

@@ -1,0 +1,107 @@
+"""From collected trajectories to the inner step's batch, and the meta-test protocol: adapt to
+held-out tasks with ``k = 0..k_max`` inner steps and evaluate the adapted parameters."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import torch
+from tensordict import TensorDictBase
+from torch import Tensor
+from torchrl.envs import EnvBase
+
+from uav_torchrl.envs import Task
+from uav_torchrl.envs import keys as K
+from uav_torchrl.meta.baseline import (
+    discounted_returns,
+    fit_linear_baseline,
+    gae,
+    normalize_per_task,
+)
+from uav_torchrl.meta.maml import MAML, Adaptation, Batch
+from uav_torchrl.meta.policy import TaskPolicy
+from uav_torchrl.training.evaluation import evaluate_policy
+
+Values = Callable[[Tensor], Tensor]  # observation [..., D] -> V(s) [...]
+
+
+def phase_batch(
+    rollout: TensorDictBase, n_tasks: int, maml: MAML, *, gamma: float, lmbda: float,
+    values: Values | None = None, normalize: bool = True,
+) -> tuple[Batch, Tensor, Tensor]:  # fmt: skip
+    """The inner (or outer) batch of one phase.
+
+    Args:
+        rollout: ``[I K, T]`` whole episodes, task ``i`` on envs ``i K .. i K + K - 1``.
+        n_tasks: ``I``.
+        maml: the adapted actor (its input and action keys).
+        gamma, lmbda: GAE.
+        values: a critic's ``V(s)``; None fits the linear feature baseline per task.
+        normalize: standardise the advantages over each task's rows.
+
+    Returns:
+        The :class:`Batch` ``[I, K T]``, the value targets ``[I, K, T]`` (for a critic) and the
+        episodes' costs ``[I, K]`` (SPEC 3).
+    """
+    view = rollout.reshape(n_tasks, -1, rollout.batch_size[-1])
+    reward = view.get(("next", K.REWARD))[..., 0]
+    observation = view.get(K.OBSERVATION)
+    if values is None:
+        value = fit_linear_baseline(observation, discounted_returns(reward, gamma))
+    else:
+        with torch.no_grad():
+            value = values(observation)
+    advantage, target = gae(reward, value, gamma, lmbda)
+    if normalize:
+        advantage = normalize_per_task(advantage)
+    keys = [*maml.task_actor.in_keys, *maml.actor.dist_sample_keys]
+    data = view.select(*keys).reshape(n_tasks, -1)
+    return Batch(data, advantage.reshape(n_tasks, -1)), target, -reward.sum(-1)
+
+
+def per_env(tasks: Task, copies: int) -> Task:
+    """Each of the ``I`` tasks on ``copies`` consecutive envs: ``[I copies]``."""
+    n = tasks.batch_size[0]
+    return tasks.unsqueeze(1).expand(n, copies).reshape(n * copies)
+
+
+def adaptation_curve(
+    maml: MAML, adapt_env: EnvBase, eval_env: EnvBase, tasks: Task, *, trajectories: int,
+    steps: int, gamma: float, lmbda: float, values: Values | None = None,
+    normalize: bool = True, adapt_seed: int = 0,
+) -> list[dict]:  # fmt: skip
+    """The meta-test protocol on ``I`` tasks.
+
+    For ``k = 0..steps``: evaluate the current per-task parameters deterministically on
+    ``eval_env`` (each task on ``eval_env.num_envs / I`` envs, the same episodes for every
+    ``k``), then collect ``trajectories`` episodes per task on ``adapt_env`` with them (sampling)
+    and take one first-order inner step. ``k = 0`` is the unadapted meta-policy.
+
+    Returns:
+        ``[{"step": k, "frames": k K T, "metrics": {metric: {"mean", "std", "n"}}}, ...]``,
+        ``frames`` counting each task's adaptation frames.
+    """
+    n_tasks = tasks.batch_size[0]
+    for env, copies, name in ((adapt_env, trajectories, "adaptation"),
+                              (eval_env, eval_env.batch_size[0] // n_tasks, "evaluation")):  # fmt: skip
+        if env.batch_size[0] != n_tasks * copies or copies < 1:
+            raise ValueError(f"the {name} env has {env.batch_size[0]} envs: it needs a "
+                             f"multiple of the {n_tasks} tasks")  # fmt: skip
+        env.set_tasks(per_env(tasks, copies))
+    params = maml.expand(n_tasks)
+    policy = TaskPolicy(maml.task_actor, params)
+    horizon, curve, episodes = eval_env.max_episode_steps, [], eval_env.get_rng_state()
+    for k in range(steps + 1):
+        eval_env.set_rng_state(episodes)
+        metrics = evaluate_policy(eval_env, policy, eval_env.batch_size[0], horizon)
+        curve.append({"step": k, "frames": k * trajectories * horizon, "metrics": metrics})
+        if k == steps:
+            break
+        adapt_env.set_seed(adapt_seed + k)
+        with torch.no_grad():
+            rollout = adapt_env.rollout(horizon, policy, break_when_any_done=False)
+        batch, _, _ = phase_batch(rollout, n_tasks, maml, gamma=gamma, lmbda=lmbda,
+                                  values=values, normalize=normalize)  # fmt: skip
+        params = maml.inner_step(params, batch, Adaptation(), keep_graph=False)
+        policy.set_params(params)
+    return curve
