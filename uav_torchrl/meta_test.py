@@ -20,12 +20,14 @@ from hydra.core.hydra_config import HydraConfig
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
-from uav_torchrl.agents.mlcadrl import MLCADRL, task_sampler
+from uav_torchrl.agents.mlcadrl import MLCADRL
 from uav_torchrl.cli import entry_point
+from uav_torchrl.envs import TaskSampler
 from uav_torchrl.errors import check_number, config_scope
 from uav_torchrl.evaluate import load_agent
 from uav_torchrl.meta import MAML
 from uav_torchrl.meta.adaptation import adaptation_curve
+from uav_torchrl.training.evaluation import mean_ci
 from uav_torchrl.utils import tune_allocator
 
 log = logging.getLogger("uav_torchrl.meta_test")
@@ -59,7 +61,7 @@ def run(cfg: DictConfig, output_dir: Path) -> dict:
         **{k: own[k] for k in ("sample_rate_range", "solar_prob_range") if own.get(k)},
     }
     with config_scope("meta_test"):
-        tasks = task_sampler(env.config, options).sample(count)
+        tasks = TaskSampler.from_options(env.config, options).sample(count)
     trajectories = option("trajectories", agent.trajectories if meta else DEFAULTS["trajectories"])
     alpha = option("alpha", agent.maml.alpha if meta else DEFAULTS["alpha"])
     if meta:
@@ -71,24 +73,32 @@ def run(cfg: DictConfig, output_dir: Path) -> dict:
             maml = MAML(agent.actor, alpha=alpha)
         values, gamma, lmbda, normalize = None, saved.gamma, saved.lmbda, True
     adapt_env = instantiate(env_cfg, batch_size=[count * trajectories], seed=0, device=cfg.device)
-    curve = adaptation_curve(maml, adapt_env, env, tasks, trajectories=trajectories,
-                             steps=mt.steps, gamma=gamma, lmbda=lmbda, values=values,
-                             normalize=normalize)  # fmt: skip
+    curve, _ = adaptation_curve(maml, adapt_env, env, tasks, trajectories=trajectories,
+                                steps=mt.steps, gamma=gamma, lmbda=lmbda, values=values,
+                                normalize=normalize, deterministic=mt.deterministic)  # fmt: skip
     name = payload.get("name", "agent")
     report = {
         "method": name,
         "tasks": count,
-        "steps": [{"step": p["step"], "frames": p["frames"], "cost": p["metrics"]["cost"]}
-                  for p in curve],  # fmt: skip
+        "steps": [
+            {"step": p["step"], "frames": p["frames"], "cost": p["metrics"]["cost"]} for p in curve
+        ],  # fmt: skip
     }
     path = Path(mt.output) if mt.output else output_dir / "meta_test.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(report, indent=2))
-    lines = [f"{name}: deterministic cost on {count} held-out tasks ({mt.episodes} episodes "
-             f"each) after k inner steps of {trajectories} trajectories, alpha {alpha}"]  # fmt: skip
-    lines += [f"  k={p['step']:<3} frames/task={p['frames']:<7} cost {p['cost']['mean']:.1f} ± "
-              f"{p['cost']['std']:.1f}" for p in report["steps"]]  # fmt: skip
-    log.info("%s\nwrote %s", "\n".join(lines), path)
+    episodes = path.with_name(path.stem + "_episodes.json")  # each episode's cost, for pairing
+    episodes.write_text(json.dumps({"steps": [p["costs"] for p in curve]}))
+    mode = "deterministic" if mt.deterministic else "sampled"
+    lines = [f"{name}: {mode} cost on {count} held-out tasks ({mt.episodes} episodes each) after "
+             f"k inner steps of {trajectories} trajectories, alpha {alpha}; the change from k=0 "
+             "is paired over the same episodes (mean and 95% interval)"]  # fmt: skip
+    for p in curve:
+        change = mean_ci([b - a for a, b in zip(curve[0]["costs"], p["costs"], strict=True)])
+        cost = p["metrics"]["cost"]
+        lines.append(f"  k={p['step']:<3} frames/task={p['frames']:<6} cost {cost['mean']:.1f} ± "
+                     f"{cost['std']:.1f}   change {change[0]:+.1f} ± {change[1]:.1f}")  # fmt: skip
+    log.info("%s\nwrote %s and %s", "\n".join(lines), path, episodes)
     return report
 
 

@@ -8,6 +8,7 @@ actor heads, the critic by Adam regression on GAE targets in minibatches) or :cl
 from __future__ import annotations
 
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import torch
@@ -18,11 +19,14 @@ from torchrl.envs import EnvBase
 from torchrl.objectives import ClipPPOLoss, ValueEstimators
 
 from uav_torchrl.agents.base import Agent
+from uav_torchrl.envs import TaskSampler, UAVDataCollectionEnv
 from uav_torchrl.envs import keys as K
 from uav_torchrl.errors import check_choice, check_number, check_widths, config_scope
 from uav_torchrl.modules import SensorScorer, make_actor, make_critic
 from uav_torchrl.objectives import TRPOLoss
 from uav_torchrl.objectives.functional import explained_variance
+from uav_torchrl.training.checkpoint import CheckpointError, load_checkpoint
+from uav_torchrl.training.resume import checkpoint_path
 
 
 def _minibatches(n: int, size: int, device: torch.device) -> list[torch.Tensor]:
@@ -198,12 +202,19 @@ class CADRL(Agent):
             config's choice). Without the key: ``linear``.
         critic: keyword options of :func:`~uav_torchrl.modules.make_critic`.
         gamma, lmbda: GAE parameters (paper Table II: 0.99 and 0.95).
+        tasks: domain randomisation (``agent=cadrl_dr``): task options of
+            :meth:`~uav_torchrl.envs.TaskSampler.from_options`; every episode of the training
+            env then plays a task drawn from them. None: the env's own task.
+        init_from: a train run (its dir or ``checkpoints/last.pt``; CADRL or MLCADRL) whose
+            actor, and critic when it trained one, this agent starts from (``agent=tlcadrl``:
+            transfer learning). None: fresh networks.
         device: where the networks live.
     """
 
     def __init__(
         self, env: EnvBase, loss: Callable[..., Any], actor: dict | None = None,
         critic: dict | None = None, gamma: float = 0.99, lmbda: float = 0.95,
+        tasks: dict | None = None, init_from: str | None = None,
         device: str | torch.device = "cpu",
     ) -> None:  # fmt: skip
         super().__init__()
@@ -217,6 +228,37 @@ class CADRL(Agent):
             self.critic = make_critic(obs_dim, device=device, **(critic or {}))
         with config_scope("loss"):
             self.rule = loss(actor=self.actor, critic=self.critic, gamma=gamma, lmbda=lmbda)
+        self.sampler: TaskSampler | None = None
+        if tasks is not None:
+            if not isinstance(env, UAVDataCollectionEnv):
+                raise ValueError("agent.tasks (domain randomisation) needs the UAV env (env=uav)")
+            with config_scope("tasks"):
+                self.sampler = TaskSampler.from_options(env.config, tasks)
+            object.__setattr__(self, "_env", env)  # a reference, not a submodule
+            env.set_tasks(self.sampler.sample(env.num_envs))
+        if init_from:
+            self._initialize_from(Path(init_from))
+
+    def _initialize_from(self, run: Path) -> None:
+        """Copies the actor (and a trained critic) of another run's checkpoint."""
+        payload = load_checkpoint(checkpoint_path(run))
+        modules = payload["agent"]["modules"]
+        for prefix in ("actor.", "maml.actor."):  # CADRL, MLCADRL
+            actor = {k.removeprefix(prefix): v for k, v in modules.items() if k.startswith(prefix)}
+            if actor:
+                break
+        critic = {k.removeprefix("critic."): v for k, v in modules.items()
+                  if k.startswith("critic.")}  # fmt: skip
+        trained_critic = payload["config"]["agent"].get("baseline", "critic") == "critic"
+        try:
+            self.actor.load_state_dict(actor)
+            if critic and trained_critic:
+                self.critic.load_state_dict(critic)
+        except RuntimeError as err:
+            raise CheckpointError(
+                f"agent.init_from={run}: its networks do not fit this agent's (both need the "
+                f"same env.max_sensors and actor/critic options): {str(err).splitlines()[0]}"
+            ) from err
 
     @staticmethod
     def _make_actor(env: EnvBase, obs_dim: int, mask_key: str | None, actor: dict,
@@ -242,12 +284,21 @@ class CADRL(Agent):
         return self.actor
 
     def update(self, batch: TensorDictBase) -> dict[str, float]:
-        """One training iteration on a collected batch; returns ``loss/...`` metrics."""
-        return self.rule(batch)
+        """One training iteration on a collected batch; returns ``loss/...`` metrics. With
+        ``tasks``, every env's next episode gets a new task."""
+        metrics = self.rule(batch)
+        if self.sampler is not None:
+            self._env.set_tasks(self.sampler.sample(self._env.num_envs))
+        return metrics
 
     def checkpoint_state(self) -> dict[str, Any]:
-        return {"modules": self.state_dict(), "optimizers": self.rule.state_dict()}
+        state = {"modules": self.state_dict(), "optimizers": self.rule.state_dict()}
+        if self.sampler is not None:
+            state["sampler"] = self.sampler.generator.get_state()
+        return state
 
     def load_checkpoint_state(self, state: dict[str, Any]) -> None:
         self.load_state_dict(state["modules"])
         self.rule.load_state_dict(state["optimizers"])
+        if self.sampler is not None:
+            self.sampler.generator.set_state(state["sampler"])

@@ -22,7 +22,7 @@ from torchrl.envs import EnvBase
 
 from uav_torchrl.agents.base import Agent
 from uav_torchrl.agents.cadrl import CADRL, fit_critic
-from uav_torchrl.envs import Task, TaskSampler, UAVDataCollectionEnv, UAVEnvConfig
+from uav_torchrl.envs import Task, TaskSampler, UAVDataCollectionEnv
 from uav_torchrl.envs import keys as K
 from uav_torchrl.errors import ConfigError, check_bool, check_choice, check_number, config_scope
 from uav_torchrl.meta import MAML, Adaptation, Batch, MetaTRPO, TaskPolicy
@@ -56,7 +56,7 @@ class MLCADRL(Agent):
         self, env: EnvBase, *, actor: dict | None = None, critic: dict | None = None,
         tasks: dict | None = None, test_tasks: dict | None = None, tasks_per_iteration: int = 15,
         trajectories: int = 5, alpha: float = 0.1, inner_steps: int = 1,
-        first_order: bool = False, vectorize: bool = True, baseline: str = "linear",
+        first_order: bool = False, vectorize: bool = True, baseline: str = "critic",
         normalize_advantage: bool = True, gamma: float = 0.99, lmbda: float = 0.95,
         outer: dict | None = None, critic_lr: float = 1e-3, critic_epochs: int = 3,
         minibatch_size: int = 64, device: str | torch.device = "cpu",
@@ -92,13 +92,13 @@ class MLCADRL(Agent):
         self.critic_optimizer = torch.optim.Adam(self.critic.parameters(), lr=critic_lr)
         self.critic_epochs, self.minibatch_size = critic_epochs, minibatch_size
         with config_scope("tasks"):
-            self.sampler = task_sampler(env.config, tasks or {})
+            self.sampler = TaskSampler.from_options(env.config, tasks or {})
         with config_scope("test_tasks"):
             test = dict(test_tasks or {})
             count = test.pop("count", 10)
             check_number("count", count, 1, integer=True)
             ranges = {k: v for k, v in (tasks or {}).items() if k != "seed"}
-            self.test_tasks = task_sampler(env.config, {**ranges, **test}).sample(count)
+            self.test_tasks = TaskSampler.from_options(env.config, {**ranges, **test}).sample(count)
         env.set_tasks(per_env(self.sampler.sample(self.n_tasks), trajectories))
         # the collection policy shares the actor: not a submodule, so the state holds it once
         object.__setattr__(self, "_policy", TaskPolicy(self.maml.task_actor,
@@ -156,12 +156,13 @@ class MLCADRL(Agent):
         """The adapted policies on the held-out tasks of ``env`` (``inner_steps`` first-order
         inner steps on ``K`` fresh trajectories each, the same trajectories at every
         evaluation), with the unadapted meta-policy's cost as ``cost_unadapted``."""
-        curve = self.meta_test(env, self.maml.inner_steps)
+        curve, _ = self.meta_test(env, self.maml.inner_steps)
         stats = dict(curve[-1]["metrics"])
         stats["cost_unadapted"] = curve[0]["metrics"]["cost"]
         return stats
 
-    def meta_test(self, env: EnvBase, steps: int, tasks: Task | None = None) -> list[dict]:
+    def meta_test(self, env: EnvBase, steps: int,
+                  tasks: Task | None = None) -> tuple[list[dict], TensorDictBase]:  # fmt: skip
         """:func:`~uav_torchrl.meta.adaptation.adaptation_curve` on ``tasks`` (default: the
         held-out tasks) with this agent's ``K`` and advantages; ``env`` plays the evaluation
         episodes (from its current random state at every step ``k``)."""
@@ -237,23 +238,3 @@ class MLCADRL(Agent):
         target = torch.cat([t.reshape(-1, 1) for _, t in self._targets])
         return fit_critic(self.critic.module, self.critic_optimizer, inputs, target,
                           self.critic_epochs, self.minibatch_size)  # fmt: skip
-
-
-def task_sampler(config: UAVEnvConfig, options: dict) -> TaskSampler:
-    """A :class:`~uav_torchrl.envs.TaskSampler` from config options (``n_min``, ``n_max``,
-    ``sample_rate_range``, ``solar_prob_range``, ``seed``); ``n_max`` defaults to the padding
-    width ``config.n_max``."""
-    options = dict(options)
-    n_max = options.pop("n_max", config.n_max)
-    n_min = options.pop("n_min", 1)
-    seed = options.pop("seed", 0)
-    unknown = set(options) - {"sample_rate_range", "solar_prob_range"}
-    if unknown:
-        raise ConfigError(sorted(unknown)[0], options[sorted(unknown)[0]],
-                          "n_min, n_max, sample_rate_range, solar_prob_range, seed",
-                          "is not a task option")  # fmt: skip
-    if not isinstance(n_max, int) or n_max > config.n_max:
-        raise ConfigError("n_max", n_max, f"an int <= env.max_sensors ({config.n_max}): "
-                          "the networks are sized by the padded width")  # fmt: skip
-    ranges = {k: tuple(v) if v is not None else None for k, v in options.items()}
-    return TaskSampler(config, n_min, n_max, seed=seed, **ranges)

@@ -33,8 +33,13 @@ def _median(fn: Callable[[], object], repeats: int) -> float:
 
 def _agent(first_order: bool, tasks: int, trajectories: int, device: str) -> MLCADRL:
     """The ``agent=mlcadrl`` config's agent (the paper's sizes by default) on its env."""
-    overrides = ["agent=mlcadrl", f"agent.first_order={first_order}", f"device={device}",
-                 f"agent.tasks_per_iteration={tasks}", f"agent.trajectories={trajectories}"]
+    overrides = [
+        "agent=mlcadrl",
+        f"agent.first_order={first_order}",
+        f"device={device}",
+        f"agent.tasks_per_iteration={tasks}",
+        f"agent.trajectories={trajectories}",
+    ]
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
         cfg = compose("config", overrides=overrides)
     env = instantiate(cfg.env, batch_size=[cfg.trainer.num_envs], seed=0, device=device)
@@ -173,6 +178,7 @@ def markdown(results: dict, command: str, machine: str) -> str:
     ]  # fmt: skip
     lines = [f"Measured on {machine}.", "", f"Command: `{command}`", "", "| what | time |",
              "|---|---:|", *[f"| {a} | {b} |" for a, b in rows], "", "Targets:"]  # fmt: skip
-    lines += [f"- {name}: **{'met' if ok else 'NOT met'}** ({value})" for name, ok, value in verdicts]
+    lines += [
+        f"- {name}: **{'met' if ok else 'NOT met'}** ({value})" for name, ok, value in verdicts
+    ]
     return "\n".join(lines)
-

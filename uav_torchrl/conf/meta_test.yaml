@@ -13,7 +13,8 @@ meta_test:
   seed: null                 # their stream; null = the agent's test_tasks.seed (CADRL: 1000)
   n_min: null                # fewest sensors; null = the agent's tasks.n_min (CADRL: 10)
   n_max: null                # most sensors; null = the agent's tasks.n_max (CADRL: env.max_sensors)
-  episodes: 5                # deterministic evaluation episodes per task and step
+  episodes: 5                # evaluation episodes per task and step
+  deterministic: true        # evaluate each head at its mode (false: the sampled policy)
   trajectories: null         # K per inner step; null = the agent's (CADRL: 5)
   alpha: null                # inner step size; null = the agent's (CADRL: 0.1)
   output: null               # JSON path; null = <run dir>/meta_test.json

@@ -10,6 +10,7 @@ from tensordict import tensorclass
 from torch import Tensor
 
 from uav_torchrl.envs.config import UAVEnvConfig
+from uav_torchrl.errors import ConfigError
 
 
 @tensorclass
@@ -123,6 +124,24 @@ class TaskSampler:
         self.cfg, self.n_min, self.n_max = cfg, n_min, n_max
         self.sample_rate_range, self.solar_prob_range = sample_rate_range, solar_prob_range
         self.generator = torch.Generator().manual_seed(seed)
+
+    @classmethod
+    def from_options(cls, cfg: UAVEnvConfig, options: dict) -> TaskSampler:
+        """A sampler from config options (``n_min``, ``n_max``, ``sample_rate_range``,
+        ``solar_prob_range``, ``seed``); ``n_max`` defaults to the padding width
+        ``cfg.n_max``, ``n_min`` to 1. An unknown option or an ``n_max`` beyond the padding
+        is a :class:`~uav_torchrl.errors.ConfigError` naming it."""
+        options = dict(options)
+        n_max, n_min = options.pop("n_max", cfg.n_max), options.pop("n_min", 1)
+        seed = options.pop("seed", 0)
+        for name in set(options) - {"sample_rate_range", "solar_prob_range"}:
+            raise ConfigError(name, options[name], "n_min, n_max, sample_rate_range, "
+                              "solar_prob_range, seed", "is not a task option")  # fmt: skip
+        if not isinstance(n_max, int) or n_max > cfg.n_max:
+            raise ConfigError("n_max", n_max, f"an int <= env.max_sensors ({cfg.n_max}): the "
+                              "networks are sized by the padded width")  # fmt: skip
+        ranges = {k: tuple(v) if v is not None else None for k, v in options.items()}
+        return cls(cfg, n_min, n_max, seed=seed, **ranges)
 
     def sample(self, num: int) -> Task:
         """``num`` tasks, a :class:`Task` of batch size ``[num]``."""

@@ -347,6 +347,7 @@ class UAVDataCollectionEnv(EnvBase):
                     f"this env's {tuple(current[k].shape)} {current[k].dtype}"
                 )
         if tasks:
+
             def task(prefix: str) -> Task:
                 fields = {f: tasks[f"{prefix}.{f}"].to(self.device) for f in _TASK_FIELDS}
                 return Task(**fields, batch_size=[self.num_envs])

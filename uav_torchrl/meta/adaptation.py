@@ -20,7 +20,7 @@ from uav_torchrl.meta.baseline import (
 )
 from uav_torchrl.meta.maml import MAML, Adaptation, Batch
 from uav_torchrl.meta.policy import TaskPolicy
-from uav_torchrl.training.evaluation import evaluate_policy
+from uav_torchrl.training.evaluation import evaluate_episodes, summarize
 
 Values = Callable[[Tensor], Tensor]  # observation [..., D] -> V(s) [...]
 
@@ -68,8 +68,8 @@ def per_env(tasks: Task, copies: int) -> Task:
 def adaptation_curve(
     maml: MAML, adapt_env: EnvBase, eval_env: EnvBase, tasks: Task, *, trajectories: int,
     steps: int, gamma: float, lmbda: float, values: Values | None = None,
-    normalize: bool = True, adapt_seed: int = 0,
-) -> list[dict]:  # fmt: skip
+    normalize: bool = True, adapt_seed: int = 0, deterministic: bool = True,
+) -> tuple[list[dict], TensorDictBase]:  # fmt: skip
     """The meta-test protocol on ``I`` tasks.
 
     For ``k = 0..steps``: evaluate the current per-task parameters deterministically on
@@ -78,8 +78,10 @@ def adaptation_curve(
     and take one first-order inner step. ``k = 0`` is the unadapted meta-policy.
 
     Returns:
-        ``[{"step": k, "frames": k K T, "metrics": {metric: {"mean", "std", "n"}}}, ...]``,
-        ``frames`` counting each task's adaptation frames.
+        ``[{"step": k, "frames": k K T, "metrics": {metric: {"mean", "std", "n"}}, "costs":
+        [...]}, ...]`` (``frames`` counts each task's adaptation frames; ``costs`` each
+        evaluation episode's, in the same order for every ``k``: paired) and the adapted
+        parameters ``[I]``. ``deterministic=False`` evaluates the sampled policies.
     """
     n_tasks = tasks.batch_size[0]
     for env, copies, name in ((adapt_env, trajectories, "adaptation"),
@@ -88,13 +90,24 @@ def adaptation_curve(
             raise ValueError(f"the {name} env has {env.batch_size[0]} envs: it needs a "
                              f"multiple of the {n_tasks} tasks")  # fmt: skip
         env.set_tasks(per_env(tasks, copies))
+    with torch.random.fork_rng(devices=[]):  # the caller's RNG (e.g. training) stays as it was
+        torch.manual_seed(adapt_seed)  # the adaptation's samples: the same at every call
+        return _curve(maml, adapt_env, eval_env, n_tasks, trajectories, steps, gamma, lmbda,
+                      values, normalize, adapt_seed, deterministic)  # fmt: skip
+
+
+def _curve(maml: MAML, adapt_env: EnvBase, eval_env: EnvBase, n_tasks: int, trajectories: int,
+           steps: int, gamma: float, lmbda: float, values: Values | None, normalize: bool,
+           adapt_seed: int, deterministic: bool) -> tuple[list[dict], TensorDictBase]:  # fmt: skip
     params = maml.expand(n_tasks)
     policy = TaskPolicy(maml.task_actor, params)
     horizon, curve, episodes = eval_env.max_episode_steps, [], eval_env.get_rng_state()
     for k in range(steps + 1):
         eval_env.set_rng_state(episodes)
-        metrics = evaluate_policy(eval_env, policy, eval_env.batch_size[0], horizon)
-        curve.append({"step": k, "frames": k * trajectories * horizon, "metrics": metrics})
+        played = evaluate_episodes(eval_env, policy, eval_env.batch_size[0], horizon,
+                                   deterministic)  # fmt: skip
+        curve.append({"step": k, "frames": k * trajectories * horizon,
+                      "metrics": summarize(played), "costs": played["cost"].tolist()})  # fmt: skip
         if k == steps:
             break
         adapt_env.set_seed(adapt_seed + k)
@@ -104,4 +117,4 @@ def adaptation_curve(
                                   values=values, normalize=normalize)  # fmt: skip
         params = maml.inner_step(params, batch, Adaptation(), keep_graph=False)
         policy.set_params(params)
-    return curve
+    return curve, params

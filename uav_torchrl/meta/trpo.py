@@ -233,13 +233,11 @@ class MetaTRPO:
                 expected: float, backtracks: int, accepted: bool,
                 grad_norm: float) -> dict[str, float]:  # fmt: skip
         kls = {k: v.mean().item() for k, v in head_kls(old, new).items()}
-        lp = maml.task_actor.log_probs(new, post.data)
-        ratio = sum(lp[h] - old_lp[h] for h in old_lp).exp()
         entropies = {k: v.mean().item() for k, v in head_entropies(new).items()}
         return {
             "kl": sum(kls.values()),
             "surrogate_before": post.advantage.mean().item(),
-            "surrogate_after": (ratio * post.advantage).mean().item(),
+            "surrogate_after": _surrogate(maml, new, post, old_lp, list(old_lp)).item(),
             "expected_improvement": expected,
             "backtracks": float(backtracks),
             "accepted": float(accepted),

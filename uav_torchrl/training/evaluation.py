@@ -7,6 +7,7 @@ Metric names are a contract: ``cost``, ``avg_aoi``, ``avg_energy``, ``restoring_
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import torch
 from tensordict import TensorDictBase
@@ -65,14 +66,15 @@ def summarize(values: dict[str, torch.Tensor]) -> dict[str, dict[str, float]]:
 
 
 @torch.no_grad()
-def evaluate_policy(
+def evaluate_episodes(
     env: EnvBase,
     policy: TensorDictModuleBase,
     episodes: int,
     max_steps: int,
     deterministic: bool = True,
-) -> dict[str, dict[str, float]]:
-    """Runs ``episodes`` whole episodes of ``max_steps`` slots, ``env.batch_size[0]`` at a time.
+) -> dict[str, torch.Tensor]:
+    """Runs ``episodes`` whole episodes of ``max_steps`` slots, ``env.batch_size[0]`` at a time,
+    and returns each metric per episode ``[episodes]`` (in the env's order).
 
     Args:
         env: a batched env; the UAV env's episodes last exactly ``max_steps`` slots, other envs'
@@ -93,7 +95,34 @@ def evaluate_policy(
             for name, value in rollout_metrics(rollout).items():
                 batches.setdefault(name, []).append(value[: episodes - done].cpu())
             done += min(env.batch_size[0], episodes - done)
-    return summarize({m: torch.cat(v) for m, v in batches.items()})
+    return {m: torch.cat(v) for m, v in batches.items()}
+
+
+def evaluate_policy(
+    env: EnvBase,
+    policy: TensorDictModuleBase,
+    episodes: int,
+    max_steps: int,
+    deterministic: bool = True,
+) -> dict[str, dict[str, float]]:
+    """:func:`evaluate_episodes` summarised: ``{metric: {"mean", "std", "n"}}``."""
+    return summarize(evaluate_episodes(env, policy, episodes, max_steps, deterministic))
+
+
+# Student's t quantile t_{0.975, n - 1} for n = 2..10 values (a 95% interval of the mean).
+_T975 = {2: 12.706, 3: 4.303, 4: 3.182, 5: 2.776, 6: 2.571, 7: 2.447, 8: 2.365, 9: 2.306,
+         10: 2.262}  # fmt: skip
+
+
+def mean_ci(values: Sequence[float]) -> tuple[float, float]:
+    """The mean of ``values`` and the half-width of its 95% interval (Student's t; the normal
+    quantile 1.96 beyond 10 values; 0 for one value)."""
+    n = len(values)
+    mean = sum(values) / n
+    if n < 2:
+        return mean, 0.0
+    sd = math.sqrt(sum((v - mean) ** 2 for v in values) / (n - 1))
+    return mean, _T975.get(n, 1.96) * sd / math.sqrt(n)
 
 
 def format_table(rows: dict[str, dict[str, dict[str, float]]]) -> str:

@@ -112,7 +112,7 @@ class Experiment:
                 "trainer.frames_per_batch", t.frames_per_batch,
                 f"a multiple of trainer.num_envs={t.num_envs}",
             )  # fmt: skip
-        for name in ("stagger", "compile_policy", "progress"):
+        for name in ("stagger", "compile_policy", "progress", "eval_at_start"):
             check_bool(f"trainer.{name}", t.get(name, False))
         if not self.cfg.get("resume"):
             return None
@@ -224,6 +224,8 @@ class Experiment:
         t = self.cfg.trainer
         bar = tqdm(total=t.total_frames, initial=self.frames, disable=not t.get("progress", True),
                    unit="frames", dynamic_ncols=True)  # fmt: skip
+        if t.get("eval_at_start", False) and self.iteration == 0 and not self.logger.rows:
+            self.logger.log(0, 0, self._evaluate(prefix="eval/"))  # the policy before training
         self._time["since"] = time.perf_counter()
         start = time.perf_counter()
         try:

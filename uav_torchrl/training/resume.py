@@ -21,6 +21,7 @@ RESUMABLE = (
     "logger",
     "trainer.total_frames",
     "trainer.progress",
+    "trainer.eval_at_start",
     "trainer.eval_interval",
     "trainer.checkpoint_interval",
     "trainer.eval_episodes",

@@ -25,7 +25,7 @@ alpha: 0.1                     # alpha1, inner step size (paper 0.1)
 inner_steps: 1                 # inner REINFORCE steps per task (each on fresh trajectories)
 first_order: false             # true: drop the inner Hessians (first-order MAML)
 vectorize: true                # vmap over the tasks (false: a loop; the same gradients)
-baseline: linear               # linear (MAML's feature baseline, per task) | critic (a shared ValueOperator)
+baseline: critic               # critic (a shared ValueOperator; the default: docs/model.md) | linear (MAML's feature baseline, per task)
 normalize_advantage: true      # standardise advantages over each task's rows
 gamma: 0.99                    # discount
 lmbda: 0.95                    # GAE lambda

@@ -8,3 +8,4 @@ eval_interval: 10            # iterations between deterministic evaluations
 eval_episodes: 20            # episodes per evaluation (run in parallel)
 checkpoint_interval: 10      # iterations between checkpoints (also on SIGINT/SIGTERM and at the end)
 progress: true               # progress bar
+eval_at_start: false          # also evaluate the policy before training (a row at frames 0)

@@ -8,3 +8,4 @@ eval_interval: 50
 eval_episodes: 100
 checkpoint_interval: 50
 progress: true
+eval_at_start: false          # also evaluate the policy before training (a row at frames 0)

@@ -8,3 +8,4 @@ eval_interval: 2
 eval_episodes: 4
 checkpoint_interval: 1
 progress: false
+eval_at_start: false          # also evaluate the policy before training (a row at frames 0)

@@ -1,0 +1,105 @@
+"""MLCADRL through the trainer: a smoke meta-training logs its phases, evaluates on held-out
+tasks, checkpoints and resumes exactly; its options compose; meta_test writes its report."""
+
+import json
+
+import pytest
+import torch
+from hydra import compose, initialize_config_dir
+
+from tests.conftest import CONF_DIR
+from uav_torchrl.training.experiment import Experiment
+from uav_torchrl.training.logging import read_rows
+
+TINY = [
+    "agent=mlcadrl", "trainer=smoke", "logger=none", "compare_baselines=false",
+    "env.n_sensors=3", "env.max_sensors=4", "env.horizon=10",
+    "agent.tasks.n_min=2", "agent.tasks.n_max=4", "agent.tasks_per_iteration=3",
+    "agent.trajectories=2", "agent.test_tasks.count=2", "trainer.eval_episodes=4",
+    "trainer.eval_interval=1", "agent.actor.trunk_cells=[16]", "agent.actor.scorer_cells=[8]",
+    "agent.critic.cells=[16]",
+]  # fmt: skip
+
+
+def composed(*overrides):
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        return compose("config", overrides=[*TINY, *overrides])
+
+
+def run(tmp_path, *overrides, name="run"):
+    return Experiment(composed(*overrides), tmp_path / name, name="mlcadrl")
+
+
+def rows(path):
+    return [{k: v for k, v in r.items() if not k.startswith("time/")}
+            for r in read_rows(path / "metrics.csv", 10**9)]  # fmt: skip
+
+
+def test_smoke_meta_training_logs_each_meta_iteration_and_evaluates_on_held_out_tasks(tmp_path):
+    report = run(tmp_path).run()
+    logged = read_rows(tmp_path / "run" / "metrics.csv", 10**9)
+    assert [r["iteration"] for r in logged] == [1, 2]
+    assert [r["frames"] for r in logged] == [120, 240]  # two phases of 6 envs x 10 slots
+    for key in ("train/cost_pre", "train/cost_post", "train/cost", "loss/inner", "loss/kl",
+                "loss/grad_norm", "time/inner", "time/outer", "time/sample_adapted",
+                "time/collect", "eval/cost", "eval/cost_unadapted"):  # fmt: skip
+        assert key in logged[-1], key
+    assert logged[-1]["train/cost"] == pytest.approx(logged[-1]["train/cost_post"], rel=1e-5)
+    assert report["episodes"] == 4 and report["metrics"]["cost"]["n"] == 4
+    assert "cost_unadapted" in report["metrics"]
+    ckpt = torch.load(tmp_path / "run" / "checkpoints" / "last.pt", weights_only=True)
+    assert ckpt["iteration"] == 2 and "task.positions" in ckpt["env_state"]
+
+
+def test_a_resumed_meta_training_repeats_the_uninterrupted_one(tmp_path):
+    run(tmp_path, "trainer.total_frames=360", name="full").run()
+    run(tmp_path, "trainer.total_frames=120", name="part").run()
+    Experiment(composed("trainer.total_frames=360", f"resume={tmp_path / 'part'}"),
+               tmp_path / "x").run()  # fmt: skip
+    assert rows(tmp_path / "part") == rows(tmp_path / "full")
+    assert len(rows(tmp_path / "full")) == 3
+
+
+@pytest.mark.parametrize(
+    "overrides",
+    [["agent.baseline=linear"], ["agent.inner_steps=2"], ["agent.first_order=true"],
+     ["agent.vectorize=false"], ["agent.outer.kl_constraint=separate"],
+     ["agent.actor.discrete_head=joint", "agent.actor.schedule_head=linear"]],
+)  # fmt: skip
+def test_every_mlcadrl_option_trains(tmp_path, overrides):
+    per_iteration = 180 if "agent.inner_steps=2" in overrides else 120
+    run(tmp_path, f"trainer.total_frames={per_iteration}", *overrides).run()
+    logged = read_rows(tmp_path / "run" / "metrics.csv", 10**9)
+    assert [r["frames"] for r in logged] == [per_iteration]
+    assert ("loss/critic" in logged[0]) == ("agent.baseline=linear" not in overrides)
+
+
+def test_layouts_that_do_not_fit_are_clear_errors(tmp_path):
+    with pytest.raises(ValueError, match=r"trainer.num_envs=5 out of range: allowed "
+                       r"tasks_per_iteration x trajectories = 6"):  # fmt: skip
+        run(tmp_path, "trainer.num_envs=5", "trainer.frames_per_batch=50")
+    with pytest.raises(ValueError, match=r"trainer.total_frames=200 out of range: allowed a "
+                       r"multiple of the 120 frames"):  # fmt: skip
+        run(tmp_path, "trainer.total_frames=200")
+    with pytest.raises(ValueError, match=r"agent.tasks.n_max=6 out of range"):
+        run(tmp_path, "agent.tasks.n_max=6")
+    with pytest.raises(ValueError, match=r"trainer.eval_episodes=3 out of range: allowed a "
+                       r"multiple of agent.test_tasks.count=2"):  # fmt: skip
+        run(tmp_path, "trainer.eval_episodes=3")
+
+
+def test_meta_test_writes_the_adaptation_curve_of_mlcadrl_and_cadrl(tmp_path):
+    from uav_torchrl.meta_test import run as meta_test
+
+    run(tmp_path, "trainer.total_frames=120").run()
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        cfg = compose("meta_test", overrides=[f"checkpoint={tmp_path / 'run'}",
+                                              "meta_test.steps=2", "meta_test.episodes=2"])  # fmt: skip
+    report = meta_test(cfg, tmp_path)
+    saved = json.loads((tmp_path / "meta_test.json").read_text())
+    assert saved == report and set(saved) == {"method", "tasks", "steps"}
+    assert saved["method"] == "mlcadrl" and saved["tasks"] == 2
+    assert [s["step"] for s in saved["steps"]] == [0, 1, 2]
+    assert [s["frames"] for s in saved["steps"]] == [0, 20, 40]  # K x T per step
+    assert all(set(s["cost"]) == {"mean", "std", "n"} and s["cost"]["n"] == 4
+               for s in saved["steps"])  # fmt: skip

@@ -1,0 +1,1 @@
+"""Experiment scripts that regenerate the paper's figures from the framework's runs."""

@@ -1,0 +1,45 @@
+"""What the experiment scripts share: composing the train config, training a run (or reusing
+one that finished, so an interrupted study continues where it stopped), reading a run's
+curve (and, re-exported, the mean and 95% interval over seeds)."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from pathlib import Path
+
+from hydra import compose, initialize_config_dir
+from omegaconf import DictConfig
+
+from uav_torchrl.cli import CONF_DIR
+from uav_torchrl.training.evaluation import mean_ci
+from uav_torchrl.training.experiment import Experiment
+from uav_torchrl.training.logging import read_rows
+
+
+def train_config(overrides: Sequence[str]) -> DictConfig:
+    """The train entry point's config with ``overrides`` (as on the command line)."""
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        return compose("config", overrides=list(overrides))
+
+
+def train(overrides: Sequence[str], run_dir: Path, name: str) -> Path:
+    """Trains the run of ``overrides`` in ``run_dir``; a run dir that holds its ``eval.json``
+    is reused, one with a checkpoint but no ``eval.json`` (killed) is resumed."""
+    if (run_dir / "eval.json").exists():
+        return run_dir
+    overrides = list(overrides)
+    if (run_dir / "checkpoints" / "last.pt").exists():
+        overrides.append(f"resume={run_dir}")
+    Experiment(train_config(overrides), run_dir, name=name).run()
+    return run_dir
+
+
+def curve(run_dir: Path, metric: str = "eval/cost") -> list[tuple[float, float]]:
+    """``(episodes, value)`` of each logged row with ``metric`` (episodes = frames / T)."""
+    horizon = json.loads((run_dir / "eval.json").read_text())["env"].get("horizon", 100)
+    return [(r["frames"] / horizon, r[metric]) for r in read_rows(run_dir / "metrics.csv", 10**12)
+            if metric in r]  # fmt: skip
+
+
+__all__ = ["curve", "mean_ci", "train", "train_config"]
