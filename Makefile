@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: install test test-slow lint format bench train baselines clean
+.PHONY: install test test-slow lint format bench bench-meta train baselines clean
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -29,6 +29,9 @@ format: install
 
 bench: install  ## env throughput vs a single-env numpy loop; updates docs/benchmarks.md
 	$(PY) -m uav_torchrl.bench env --write docs/benchmarks.md
+
+bench-meta: install  ## MLCADRL's meta-iteration at the paper's sizes; updates docs/benchmarks.md
+	$(PY) -m uav_torchrl.bench meta --json docs/bench_meta.json --write docs/benchmarks.md
 
 train: install  ## the main job: CADRL on the default task, evaluated beside the AoI heuristic and random
 	$(PY) -m uav_torchrl.train

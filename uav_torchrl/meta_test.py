@@ -4,7 +4,8 @@ Adapts a trained policy to held-out tasks with ``k = 0..k_max`` inner REINFORCE 
 ``K`` fresh trajectories per task) and evaluates the adapted parameters deterministically after
 each ``k`` (:func:`~uav_torchrl.meta.adaptation.adaptation_curve`). An MLCADRL checkpoint adapts
 with its own ``alpha``, ``K``, baseline and held-out tasks; a CADRL checkpoint's actor adapts the
-same way (its defaults: MLCADRL's), so the curves compare. Writes ``meta_test.json``:
+same way with MLCADRL's defaults (``alpha`` 0.1, K 5, its own trained critic as the baseline,
+the default held-out tasks), so the curves compare. Writes ``meta_test.json``:
 ``{"method", "tasks", "steps": [{"step", "frames", "cost": {"mean", "std", "n"}}, ...]}``.
 """
 
@@ -18,11 +19,11 @@ import hydra
 import torch
 from hydra.core.hydra_config import HydraConfig
 from hydra.utils import instantiate
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
-from uav_torchrl.agents.mlcadrl import MLCADRL
+from uav_torchrl.agents.mlcadrl import MLCADRL, held_out_tasks
 from uav_torchrl.cli import entry_point
-from uav_torchrl.envs import TaskSampler
+from uav_torchrl.envs import Task
 from uav_torchrl.errors import check_number, config_scope
 from uav_torchrl.evaluate import load_agent
 from uav_torchrl.meta import MAML
@@ -31,8 +32,6 @@ from uav_torchrl.training.evaluation import mean_ci
 from uav_torchrl.utils import tune_allocator
 
 log = logging.getLogger("uav_torchrl.meta_test")
-# What a CADRL checkpoint adapts with (MLCADRL's defaults, conf/agent/mlcadrl.yaml).
-DEFAULTS = {"count": 10, "seed": 1000, "n_min": 10, "trajectories": 5, "alpha": 0.1}
 
 
 def run(cfg: DictConfig, output_dir: Path) -> dict:
@@ -42,47 +41,24 @@ def run(cfg: DictConfig, output_dir: Path) -> dict:
     check_number("meta_test.steps", mt.steps, 0, integer=True)
     check_number("meta_test.episodes", mt.episodes, 1, integer=True)
     agent, env_cfg, payload = load_agent(Path(cfg.checkpoint), [], cfg.device, cfg.seed)
-    saved = OmegaConf.create(payload["config"]).agent
-    meta = isinstance(agent, MLCADRL)
-
-    def option(name: str, default):
-        given = mt.get(name)
-        return given if given is not None else default
-
-    own = dict(saved.get("tasks", {})) if meta else {}
-    test = dict(saved.get("test_tasks", {})) if meta else {}
-    count = option("count", test.get("count", DEFAULTS["count"]))
-    check_number("meta_test.count", count, 1, integer=True)
-    env = instantiate(env_cfg, batch_size=[count * mt.episodes], seed=cfg.seed, device=cfg.device)
-    options = {
-        "n_min": option("n_min", own.get("n_min", DEFAULTS["n_min"])),
-        "n_max": option("n_max", own.get("n_max", env.config.n_max)),
-        "seed": option("seed", test.get("seed", DEFAULTS["seed"])),
-        **{k: own[k] for k in ("sample_rate_range", "solar_prob_range") if own.get(k)},
-    }
+    saved = payload["config"]["agent"]
     with config_scope("meta_test"):
-        tasks = TaskSampler.from_options(env.config, options).sample(count)
-    trajectories = option("trajectories", agent.trajectories if meta else DEFAULTS["trajectories"])
-    alpha = option("alpha", agent.maml.alpha if meta else DEFAULTS["alpha"])
-    if meta:
-        maml, values = agent.maml, agent._values()
-        maml.alpha = alpha
-        gamma, lmbda, normalize = agent.gamma, agent.lmbda, agent.normalize
-    else:
-        with config_scope("meta_test"):
-            maml = MAML(agent.actor, alpha=alpha)
-        values, gamma, lmbda, normalize = None, saved.gamma, saved.lmbda, True
-    adapt_env = instantiate(env_cfg, batch_size=[count * trajectories], seed=0, device=cfg.device)
-    curve, _ = adaptation_curve(maml, adapt_env, env, tasks, trajectories=trajectories,
-                                steps=mt.steps, gamma=gamma, lmbda=lmbda, values=values,
-                                normalize=normalize, deterministic=mt.deterministic)  # fmt: skip
+        tasks = _held_out(agent, saved, mt, instantiate(env_cfg, batch_size=[1]).config)
+        setup = _adaptation(agent, saved, mt)
+    count = tasks.batch_size[0]
+    env = instantiate(env_cfg, batch_size=[count * mt.episodes], seed=cfg.seed, device=cfg.device)
+    adapt_env = instantiate(env_cfg, batch_size=[count * setup["trajectories"]], seed=0,
+                            device=cfg.device)  # fmt: skip
+    curve, _ = adaptation_curve(setup.pop("maml"), adapt_env, env, tasks, steps=mt.steps,
+                                deterministic=mt.deterministic, **setup)  # fmt: skip
+    trajectories, alpha = setup["trajectories"], agent_alpha(agent, mt)
     name = payload.get("name", "agent")
     report = {
         "method": name,
         "tasks": count,
         "steps": [
             {"step": p["step"], "frames": p["frames"], "cost": p["metrics"]["cost"]} for p in curve
-        ],  # fmt: skip
+        ],
     }
     path = Path(mt.output) if mt.output else output_dir / "meta_test.json"
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -100,6 +76,45 @@ def run(cfg: DictConfig, output_dir: Path) -> dict:
                      f"{cost['std']:.1f}   change {change[0]:+.1f} ± {change[1]:.1f}")  # fmt: skip
     log.info("%s\nwrote %s and %s", "\n".join(lines), path, episodes)
     return report
+
+
+def _held_out(agent, saved: dict, mt: DictConfig, config) -> Task:
+    """The agent's held-out tasks, or those the ``meta_test`` options ask for (the agent's
+    distribution and stream, MLCADRL's defaults for a CADRL checkpoint, with the options'
+    values over them)."""
+    given = {k: mt[k] for k in ("count", "seed", "n_min", "n_max") if mt.get(k) is not None}
+    if isinstance(agent, MLCADRL) and not given:
+        return agent.test_tasks
+    return held_out_tasks(config, saved.get("tasks"), {**saved.get("test_tasks", {}), **given})
+
+
+def agent_alpha(agent, mt: DictConfig) -> float:
+    """The inner step size: ``meta_test.alpha``, else the agent's (0.1 for CADRL)."""
+    if mt.get("alpha") is not None:
+        return mt.alpha
+    return agent.maml.alpha if isinstance(agent, MLCADRL) else 0.1
+
+
+def _adaptation(agent, saved: dict, mt: DictConfig) -> dict:
+    """What the inner steps adapt and with which advantages: an MLCADRL agent's own MAML and
+    baseline, or a CADRL actor in a MAML with its trained critic as the baseline."""
+    alpha = agent_alpha(agent, mt)
+    if isinstance(agent, MLCADRL):
+        maml, values = agent.maml, agent._values()
+        maml.alpha = alpha
+        trajectories = mt.trajectories or agent.trajectories
+        gamma, lmbda, normalize = agent.gamma, agent.lmbda, agent.normalize
+    else:
+        maml, net = MAML(agent.actor, alpha=alpha), agent.critic.module
+        values = lambda observation: net(observation).squeeze(-1)  # noqa: E731
+        trajectories, gamma, lmbda, normalize = (
+            mt.trajectories or 5,
+            saved["gamma"],
+            saved["lmbda"],
+            True,
+        )
+    return {"maml": maml, "values": values, "trajectories": trajectories, "gamma": gamma,
+            "lmbda": lmbda, "normalize": normalize}  # fmt: skip
 
 
 @hydra.main(config_path="conf", config_name="meta_test", version_base="1.3")

@@ -93,8 +93,14 @@ def test_meta_test_writes_the_adaptation_curve_of_mlcadrl_and_cadrl(tmp_path):
 
     run(tmp_path, "trainer.total_frames=120").run()
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        cfg = compose("meta_test", overrides=[f"checkpoint={tmp_path / 'run'}",
-                                              "meta_test.steps=2", "meta_test.episodes=2"])  # fmt: skip
+        cfg = compose(
+            "meta_test",
+            overrides=[
+                f"checkpoint={tmp_path / 'run'}",
+                "meta_test.steps=2",
+                "meta_test.episodes=2",
+            ],
+        )
     report = meta_test(cfg, tmp_path)
     saved = json.loads((tmp_path / "meta_test.json").read_text())
     assert saved == report and set(saved) == {"method", "tasks", "steps"}

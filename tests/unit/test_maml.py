@@ -161,7 +161,7 @@ def test_vmapped_and_looped_meta_gradients_agree(first_order):
         torch.manual_seed(3)
         env.set_seed(3)
         maml = MAML(actor, alpha=0.3, first_order=first_order, vectorize=vectorize)
-        pre, adaptation, post = phases(env, maml)
+        _, adaptation, post = phases(env, maml)
         grads.append(MetaTRPO().meta_gradient(maml, adaptation, post))
     torch.testing.assert_close(grads[0], grads[1], rtol=1e-4, atol=1e-7)
 

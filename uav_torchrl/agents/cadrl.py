@@ -116,8 +116,15 @@ class TRPOUpdate:
     def _fit_critic(self, flat: TensorDictBase) -> dict[str, float]:
         (key,) = self.critic.in_keys
         inputs, target = flat.get(key), flat.get("value_target").reshape(-1, 1)
-        return fit_critic(self.critic.module, self.optimizer, inputs, target,
-                          self.critic_epochs, self.minibatch_size, self.loss.critic_coef)  # fmt: skip
+        return fit_critic(
+            self.critic.module,
+            self.optimizer,
+            inputs,
+            target,
+            self.critic_epochs,
+            self.minibatch_size,
+            self.loss.critic_coef,
+        )
 
     def state_dict(self) -> dict[str, Any]:
         return {"critic_optimizer": self.optimizer.state_dict()}
@@ -285,7 +292,9 @@ class CADRL(Agent):
 
     def update(self, batch: TensorDictBase) -> dict[str, float]:
         """One training iteration on a collected batch; returns ``loss/...`` metrics. With
-        ``tasks``, every env's next episode gets a new task."""
+        ``tasks``, every env gets a new pending task, in play from its next reset after this
+        one (the collector resets the envs whose episode ended in the batch before the batch
+        is handed over, so those start one episode later)."""
         metrics = self.rule(batch)
         if self.sampler is not None:
             self._env.set_tasks(self.sampler.sample(self._env.num_envs))

@@ -22,7 +22,7 @@ from torchrl.envs import EnvBase
 
 from uav_torchrl.agents.base import Agent
 from uav_torchrl.agents.cadrl import CADRL, fit_critic
-from uav_torchrl.envs import Task, TaskSampler, UAVDataCollectionEnv
+from uav_torchrl.envs import Task, TaskSampler, UAVDataCollectionEnv, UAVEnvConfig
 from uav_torchrl.envs import keys as K
 from uav_torchrl.errors import ConfigError, check_bool, check_choice, check_number, config_scope
 from uav_torchrl.meta import MAML, Adaptation, Batch, MetaTRPO, TaskPolicy
@@ -89,16 +89,14 @@ class MLCADRL(Agent):
         with config_scope("critic"):
             self.critic = make_critic(obs_dim, device=device, **(critic or {}))
         check_number("critic_lr", critic_lr, 0.0, low_open=True, high_open=True)
+        check_number("critic_epochs", critic_epochs, 1, integer=True)
+        check_number("minibatch_size", minibatch_size, 1, integer=True)
         self.critic_optimizer = torch.optim.Adam(self.critic.parameters(), lr=critic_lr)
         self.critic_epochs, self.minibatch_size = critic_epochs, minibatch_size
         with config_scope("tasks"):
-            self.sampler = TaskSampler.from_options(env.config, tasks or {})
+            self.sampler = TaskSampler.from_options(env.config, training_tasks(tasks))
         with config_scope("test_tasks"):
-            test = dict(test_tasks or {})
-            count = test.pop("count", 10)
-            check_number("count", count, 1, integer=True)
-            ranges = {k: v for k, v in (tasks or {}).items() if k != "seed"}
-            self.test_tasks = TaskSampler.from_options(env.config, {**ranges, **test}).sample(count)
+            self.test_tasks = held_out_tasks(env.config, tasks, test_tasks)
         env.set_tasks(per_env(self.sampler.sample(self.n_tasks), trajectories))
         # the collection policy shares the actor: not a submodule, so the state holds it once
         object.__setattr__(self, "_policy", TaskPolicy(self.maml.task_actor,
@@ -154,8 +152,9 @@ class MLCADRL(Agent):
 
     def evaluate(self, env: EnvBase, episodes: int) -> dict[str, dict[str, float]]:
         """The adapted policies on the held-out tasks of ``env`` (``inner_steps`` first-order
-        inner steps on ``K`` fresh trajectories each, the same trajectories at every
-        evaluation), with the unadapted meta-policy's cost as ``cost_unadapted``."""
+        inner steps on ``K`` fresh trajectories each, drawn with the same seeds at every
+        evaluation), with the unadapted meta-policy's cost as ``cost_unadapted``. ``env``'s
+        batch sets the episodes (``episodes`` is the trainer's count of them)."""
         curve, _ = self.meta_test(env, self.maml.inner_steps)
         stats = dict(curve[-1]["metrics"])
         stats["cost_unadapted"] = curve[0]["metrics"]["cost"]
@@ -238,3 +237,23 @@ class MLCADRL(Agent):
         target = torch.cat([t.reshape(-1, 1) for _, t in self._targets])
         return fit_critic(self.critic.module, self.critic_optimizer, inputs, target,
                           self.critic_epochs, self.minibatch_size)  # fmt: skip
+
+
+# The task options' defaults (conf/agent/mlcadrl.yaml holds the same values).
+TASKS = {"n_min": 10, "seed": 0}
+TEST_TASKS = {"count": 10, "seed": 1000}
+
+
+def training_tasks(tasks: dict | None) -> dict:
+    """The meta-training task options (:meth:`TaskSampler.from_options`) with their defaults."""
+    return {**TASKS, **(tasks or {})}
+
+
+def held_out_tasks(config: UAVEnvConfig, tasks: dict | None, test_tasks: dict | None) -> Task:
+    """The held-out tasks: ``count`` draws from their own ``seed``'s stream, of the training
+    distribution unless ``test_tasks`` gives other ranges."""
+    ranges = {k: v for k, v in training_tasks(tasks).items() if k != "seed"}
+    options = {**ranges, **TEST_TASKS, **(test_tasks or {})}
+    count = options.pop("count")
+    check_number("count", count, 1, integer=True)
+    return TaskSampler.from_options(config, options).sample(count)

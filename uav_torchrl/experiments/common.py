@@ -35,6 +35,12 @@ def train(overrides: Sequence[str], run_dir: Path, name: str) -> Path:
     return run_dir
 
 
+def meta_frames(meta_iterations: int, overrides: Sequence[str] = ()) -> int:
+    """The frames of ``meta_iterations`` meta-iterations of the ``agent=mlcadrl`` config."""
+    cfg = train_config(["agent=mlcadrl", *overrides])
+    return meta_iterations * cfg.trainer.frames_per_batch * (cfg.agent.inner_steps + 1)
+
+
 def curve(run_dir: Path, metric: str = "eval/cost") -> list[tuple[float, float]]:
     """``(episodes, value)`` of each logged row with ``metric`` (episodes = frames / T)."""
     horizon = json.loads((run_dir / "eval.json").read_text())["env"].get("horizon", 100)
@@ -42,4 +48,4 @@ def curve(run_dir: Path, metric: str = "eval/cost") -> list[tuple[float, float]]
             if metric in r]  # fmt: skip
 
 
-__all__ = ["curve", "mean_ci", "train", "train_config"]
+__all__ = ["curve", "mean_ci", "meta_frames", "train", "train_config"]

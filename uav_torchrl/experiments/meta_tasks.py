@@ -14,7 +14,7 @@ import argparse
 import json
 from pathlib import Path
 
-from uav_torchrl.experiments.common import mean_ci, train
+from uav_torchrl.experiments.common import mean_ci, meta_frames, train
 from uav_torchrl.training.logging import read_rows
 
 QUIET = ["logger=none", "compare_baselines=false", "trainer.progress=false"]
@@ -22,9 +22,15 @@ QUIET = ["logger=none", "compare_baselines=false", "trainer.progress=false"]
 
 def run(tasks: int, seed: int, iterations: int, out: Path) -> dict[str, float]:
     """One meta-training; its final adapted and unadapted cost and its wall-clock (s)."""
-    frames = iterations * 2 * tasks * 5 * 100
-    overrides = [*QUIET, "agent=mlcadrl", f"seed={seed}", f"agent.tasks_per_iteration={tasks}",
-                 f"trainer.total_frames={frames}", f"trainer.eval_interval={iterations}"]  # fmt: skip
+    frames = meta_frames(iterations, [f"agent.tasks_per_iteration={tasks}"])
+    overrides = [
+        *QUIET,
+        "agent=mlcadrl",
+        f"seed={seed}",
+        f"agent.tasks_per_iteration={tasks}",
+        f"trainer.total_frames={frames}",
+        f"trainer.eval_interval={iterations}",
+    ]
     run_dir = train(overrides, out / f"I{tasks}" / f"seed{seed}", "mlcadrl")
     report = json.loads((run_dir / "eval.json").read_text())["metrics"]
     rows = read_rows(run_dir / "metrics.csv", 10**12)

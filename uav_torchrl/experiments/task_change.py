@@ -28,12 +28,11 @@ import argparse
 import json
 from pathlib import Path
 
-import torch
 from hydra.utils import instantiate
 
 from uav_torchrl.envs import default_task
 from uav_torchrl.evaluate import load_agent
-from uav_torchrl.experiments.common import curve, mean_ci, train, train_config
+from uav_torchrl.experiments.common import curve, mean_ci, meta_frames, train, train_config
 from uav_torchrl.meta.adaptation import adaptation_curve
 from uav_torchrl.training.checkpoint import rng_state, save_checkpoint
 
@@ -55,12 +54,6 @@ def finetune_overrides(seed: int, episodes: int) -> list[str]:
     ]  # fmt: skip
 
 
-def meta_frames(meta_iterations: int, extra: list[str]) -> int:
-    """The frames of ``meta_iterations`` meta-iterations of the ``agent=mlcadrl`` config."""
-    cfg = train_config(["agent=mlcadrl", *extra])
-    return meta_iterations * cfg.trainer.frames_per_batch * (cfg.agent.inner_steps + 1)
-
-
 def pretrain(seed: int, out: Path, meta_iterations: int, source_frames: int,
              extra: list[str]) -> dict[str, Path]:  # fmt: skip
     """The meta-policy, the domain-randomised policy (as many frames) and the TL source."""
@@ -75,19 +68,19 @@ def pretrain(seed: int, out: Path, meta_iterations: int, source_frames: int,
             for key, (o, name) in runs.items()}  # fmt: skip
 
 
-def adapt_meta_policy(meta_run: Path, task: list[str], seed: int, out: Path) -> tuple[list, Path]:
+def adapt_meta_policy(meta_run: Path, task: list[str], seed: int,
+                      out: Path) -> tuple[list, Path]:  # fmt: skip
     """MLCADRL's start on a task: its adaptation curve (episodes 0, 5, 10) on the fine-tuning
     runs' evaluation episodes, and a checkpoint of the adapted actor to fine-tune from."""
     init = out / "adapted.pt"
     saved = out / "adaptation.json"
     if init.exists() and saved.exists():
         return json.loads(saved.read_text()), init
-    agent, _, _ = load_agent(meta_run, [], "cpu", seed)
+    agent, _, _ = load_agent(meta_run, task, "cpu", seed)
     cfg = train_config(["agent=mlcadrl", *task])
     eval_env = instantiate(cfg.env, batch_size=[20], seed=seed + 1, device="cpu")
     env_task = default_task(eval_env.config).unsqueeze(0)
     adapt_env = instantiate(cfg.env, batch_size=[agent.trajectories], seed=seed, device="cpu")
-    torch.manual_seed(seed)
     points, params = adaptation_curve(
         agent.maml, adapt_env, eval_env, env_task, trajectories=agent.trajectories,
         steps=ADAPT_STEPS, gamma=agent.gamma, lmbda=agent.lmbda, values=agent._values(),
@@ -186,8 +179,12 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--out", type=Path, default=Path("outputs/task_change"))
     parser.add_argument("--episodes", type=int, default=1500, help="episodes per task")
-    parser.add_argument("--meta-iterations", type=int, default=300,
-                        help="MLCADRL's meta-training budget (DR-CADRL gets as many frames)")  # fmt: skip
+    parser.add_argument(
+        "--meta-iterations",
+        type=int,
+        default=300,
+        help="MLCADRL's meta-training budget (DR-CADRL gets as many frames)",
+    )
     parser.add_argument(
         "--source-frames",
         type=int,

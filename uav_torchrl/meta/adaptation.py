@@ -84,13 +84,17 @@ def adaptation_curve(
         parameters ``[I]``. ``deterministic=False`` evaluates the sampled policies.
     """
     n_tasks = tasks.batch_size[0]
-    for env, copies, name in ((adapt_env, trajectories, "adaptation"),
-                              (eval_env, eval_env.batch_size[0] // n_tasks, "evaluation")):  # fmt: skip
+    for env, copies, name in (
+        (adapt_env, trajectories, "adaptation"),
+        (eval_env, eval_env.batch_size[0] // n_tasks, "evaluation"),
+    ):
         if env.batch_size[0] != n_tasks * copies or copies < 1:
             raise ValueError(f"the {name} env has {env.batch_size[0]} envs: it needs a "
                              f"multiple of the {n_tasks} tasks")  # fmt: skip
         env.set_tasks(per_env(tasks, copies))
-    with torch.random.fork_rng(devices=[]):  # the caller's RNG (e.g. training) stays as it was
+    device = next(maml.actor.parameters()).device  # the policy samples there
+    cuda = [device] if device.type == "cuda" else []
+    with torch.random.fork_rng(devices=cuda):  # the caller's RNG (e.g. training) stays as it was
         torch.manual_seed(adapt_seed)  # the adaptation's samples: the same at every call
         return _curve(maml, adapt_env, eval_env, n_tasks, trajectories, steps, gamma, lmbda,
                       values, normalize, adapt_seed, deterministic)  # fmt: skip

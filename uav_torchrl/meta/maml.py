@@ -102,8 +102,9 @@ class MAML(nn.Module):
 
     def count(self, rows: int, kind: str) -> None:
         """Adds ``rows`` rows' worth of ``kind`` to :attr:`passes`: a forward is 1/3 of a
-        forward+backward, a gradient 1, a Hessian-vector product 2 (Pearlmutter 1994)."""
-        weight = {"forward": 1 / 3, "gradient": 1.0, "hvp": 2.0}[kind]
+        forward+backward, a backward 2/3, a gradient 1, a Hessian-vector product 2 (Pearlmutter
+        1994)."""
+        weight = {"forward": 1 / 3, "backward": 2 / 3, "gradient": 1.0, "hvp": 2.0}[kind]
         self.passes += weight * rows / self._phase_rows
 
     # -- inner loop ---------------------------------------------------------------------------
@@ -118,7 +119,7 @@ class MAML(nn.Module):
         """One inner step of every task from ``params`` ``[I]`` on its own rows, recorded in
         ``adaptation``; returns the new parameters (detached). With ``keep_graph`` the inner
         gradient keeps its graph (second order)."""
-        start = params.detach().apply(lambda p: p.clone().requires_grad_())
+        start = leaves(params)
         loss = self.inner_loss(start, batch)
         grads = self._grad(loss.sum(), start, create_graph=keep_graph)
         self.count(batch.advantage.numel(), "gradient")
@@ -142,7 +143,7 @@ class MAML(nn.Module):
         Hessians of a cheaper Jacobian (the Fisher's preconditioner)."""
         out = Adaptation(final=adaptation.final)
         for start, batch in zip(adaptation.starts, batches, strict=True):
-            leaf = start.detach().apply(lambda p: p.clone().requires_grad_())
+            leaf = leaves(start)
             loss = self.inner_loss(leaf, batch)
             out.starts.append(leaf)
             out.grads.append(self._grad(loss.sum(), leaf, create_graph=True))
@@ -159,7 +160,10 @@ class MAML(nn.Module):
         out = torch.autograd.grad([g for g, _ in pairs], list(_leaves(start)),
                                   grad_outputs=[x for _, x in pairs], retain_graph=True,
                                   allow_unused=True)  # fmt: skip
-        out = [torch.zeros_like(p) if h is None else h for h, p in zip(out, _leaves(start))]
+        out = [
+            torch.zeros_like(p) if h is None else h
+            for h, p in zip(out, _leaves(start), strict=True)
+        ]
         self.count(adaptation.rows[step], "hvp")
         return _like(start, out)
 
@@ -188,6 +192,11 @@ class MAML(nn.Module):
         grads = [torch.zeros_like(p) if g is None else g
                  for g, p in zip(grads, _leaves(params), strict=True)]  # fmt: skip
         return _like(params, grads)
+
+
+def leaves(params: TensorDictBase) -> TensorDictBase:
+    """Detached copies of ``params`` that require grad: the start of a graph."""
+    return params.detach().apply(lambda p: p.clone().requires_grad_())
 
 
 def _leaves(td: TensorDictBase) -> Iterator[Tensor]:

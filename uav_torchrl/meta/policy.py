@@ -80,12 +80,6 @@ class TaskActor:
         return head_log_probs(dist, td, self.action_key)
 
 
-def expand(params: TensorDictBase, n: int) -> TensorDictBase:
-    """``n`` copies of ``params`` as a stacked ``[n]`` TensorDict (views: differentiable in
-    ``params``)."""
-    return params.expand(n)
-
-
 class TaskPolicy(TensorDictModuleBase):
     """The collection policy of a batch of tasks: env ``b`` of a batch ``[B]`` belongs to task
     ``b // (B / I)`` and acts with that task's parameters; all tasks in one call per step.

@@ -28,15 +28,15 @@ from tensordict import TensorDictBase
 from torch import Tensor
 
 from uav_torchrl.errors import check_choice, check_number
-from uav_torchrl.meta.maml import MAML, Adaptation, Batch, flat, unflat
+from uav_torchrl.meta.maml import MAML, Adaptation, Batch, flat, leaves, unflat
 from uav_torchrl.objectives.functional import (
-    GaussNewtonFisher,
     backtracking_line_search,
     get_flat_params,
     natural_step,
     set_flat_params,
 )
 from uav_torchrl.objectives.heads import head_entropies, head_groups, head_kls
+from uav_torchrl.objectives.trpo import output_fisher, within_trust_region
 
 
 class MetaTRPO:
@@ -87,9 +87,7 @@ class MetaTRPO:
         """
         params = list(maml.meta_parameters.values())
         x_start = get_flat_params(params)
-        leaf, out = self._post_forward(maml, adaptation.final, post)
-        old = maml.actor.build_dist_from_params(out.detach())
-        old_lp = {k: v.detach() for k, v in maml.task_actor.log_probs(old, post.data).items()}
+        leaf, out, old, old_lp = self._start(maml, adaptation, post)
         groups = head_groups(old) if self.kl_constraint == "separate" else [list(old_lp)]
         current, expected, backtracks, accepted, grad_norm = old, 0.0, 0, [], 0.0
         for i, group in enumerate(groups):
@@ -116,7 +114,7 @@ class MetaTRPO:
     def _post_forward(maml: MAML, adapted: TensorDictBase,
                       post: Batch) -> tuple[TensorDictBase, TensorDictBase]:  # fmt: skip
         """The adapted parameters as leaves and the policy's outputs on the post rows."""
-        leaf = adapted.detach().apply(lambda p: p.clone().requires_grad_())
+        leaf = leaves(adapted)
         out = maml.task_actor.dist_params(leaf, post.data)
         maml.count(post.advantage.numel(), "forward")
         return leaf, out
@@ -151,23 +149,30 @@ class MetaTRPO:
                 last[:] = [dist]
                 return surrogate(dist).item(), self._feasible(head_kls(start, dist))
 
+        expected = (g @ step).item()
         result = backtracking_line_search(
-            evaluate, x0, step, (g @ step).item(), f0=value.item(),
+            evaluate, x0, step, expected, f0=value.item(),
             max_backtracks=self.backtrack_iters, coeff=self.backtrack_coeff,
             accept_ratio=self.accept_ratio,
         )  # fmt: skip
         if not result.accepted:
             set_flat_params(params, result.params)
         ended = last[0] if result.accepted else start
-        return result, (g @ step).item(), torch.linalg.vector_norm(g).item(), ended
+        return result, expected, torch.linalg.vector_norm(g).item(), ended
 
     def meta_gradient(self, maml: MAML, adaptation: Adaptation, post: Batch) -> Tensor:
         """The gradient ``[P]`` in ``theta`` of the post-adaptation surrogate at the start of an
         update (mean over tasks; every head), through the inner steps in second order."""
+        leaf, out, _, old_lp = self._start(maml, adaptation, post)
+        return self._gradient(maml, adaptation, post, leaf, out, old_lp, list(old_lp))[1]
+
+    def _start(self, maml: MAML, adaptation: Adaptation, post: Batch):
+        """The adapted parameters as leaves, the policy's outputs on the post rows with their
+        graph, the frozen pre-update policy and its per-head log-probabilities."""
         leaf, out = self._post_forward(maml, adaptation.final, post)
         old = maml.actor.build_dist_from_params(out.detach())
         old_lp = {k: v.detach() for k, v in maml.task_actor.log_probs(old, post.data).items()}
-        return self._gradient(maml, adaptation, post, leaf, out, old_lp, list(old_lp))[1]
+        return leaf, out, old, old_lp
 
     @staticmethod
     def _gradient(maml: MAML, adaptation: Adaptation, post: Batch, leaf: TensorDictBase,
@@ -177,7 +182,7 @@ class MetaTRPO:
         ``out``) and its gradient in ``theta``: ``sum_i J_i^T grad_i``."""
         value = _surrogate(maml, maml.actor.build_dist_from_params(out), post, old_lp, group)
         w = maml._grad(value, leaf, create_graph=False)
-        maml.count(post.advantage.numel(), "gradient")
+        maml.count(post.advantage.numel(), "backward")  # its forward is counted already
         w = maml.vjp(adaptation, w)
         return value, flat(w.apply(lambda x: x.sum(0), batch_size=[]))
 
@@ -186,20 +191,10 @@ class MetaTRPO:
         """``v -> mean_i J_i^T F_i J_i v + damping v`` on a ``fisher_fraction`` of the rows, and
         the largest per-head quadratic ``(J v)^T F_h (J v) + damping v^T v``."""
         sub = post.subsample(self.fisher_fraction)
-        leaf = adaptation.final.detach().apply(lambda p: p.clone().requires_grad_())
+        leaf = leaves(adaptation.final)
         out = maml.task_actor.dist_params(leaf, sub.data)
         maml.count(sub.advantage.numel(), "forward")
-        keys = [k for k, v in out.items(True, True) if v.requires_grad]
-        reference, build = out.detach(), maml.actor.build_dist_from_params
-        start = build(reference)
-
-        def kl_terms(leaves: list[Tensor]) -> dict[str, Tensor]:
-            values = reference.clone(False)
-            for key, value in zip(keys, leaves, strict=True):
-                values.set(key, value)
-            return {k: v.mean() for k, v in head_kls(start, build(values)).items()}
-
-        gn = GaussNewtonFisher([out.get(k) for k in keys], list(leaf.values()), kl_terms, 0.0)
+        gn = output_fisher(out, list(leaf.values()), maml.actor.build_dist_from_params, 0.0)
         graphs = adaptation
         if not maml.first_order and self.fisher_fraction < 1.0:
             graphs = maml.graphs_on(adaptation, [b.subsample(self.fisher_fraction)
@@ -222,10 +217,7 @@ class MetaTRPO:
         return fvp, largest
 
     def _feasible(self, kls: dict[str, Tensor]) -> bool:
-        means = [kl.mean() for kl in kls.values()]
-        if self.kl_constraint == "per_head":
-            return all(bool(kl <= self.max_kl) for kl in means)
-        return bool(sum(means) <= self.max_kl)
+        return within_trust_region(kls, self.max_kl, per_head=self.kl_constraint == "per_head")
 
     @torch.no_grad()
     def _report(self, maml: MAML, old: D.Distribution, new: D.Distribution,

@@ -273,18 +273,8 @@ class TRPOLoss(LossModule):
                 lambda: {k: v.mean() for k, v in head_kls(start, self._dist(td)).items()},
                 params, self.damping,
             )  # fmt: skip
-        out = self._outputs(td)
-        keys = [k for k, v in out.items(True, True) if v.requires_grad]
-        reference, build = out.detach(), self.actor_network.build_dist_from_params
-        start = build(reference)
-
-        def kl_terms(leaves: list[Tensor]) -> dict[str, Tensor]:
-            values = reference.clone(False)
-            for key, leaf in zip(keys, leaves, strict=True):
-                values.set(key, leaf)
-            return {k: v.mean() for k, v in head_kls(start, build(values)).items()}
-
-        return GaussNewtonFisher([out.get(k) for k in keys], params, kl_terms, self.damping)
+        build = self.actor_network.build_dist_from_params
+        return output_fisher(self._outputs(td), params, build, self.damping)
 
     def _log_prob(self, dist: D.Distribution, tensordict: TensorDictBase) -> Tensor:
         """Joint log-prob of the batch's action ``[*B]``: the **sum** over the heads."""
@@ -495,10 +485,7 @@ class TRPOLoss(LossModule):
         return lambda s: max(fvp.quadratics(s).values())
 
     def _feasible(self, kls: dict[str, Tensor]) -> bool:
-        means = [kl.mean() for kl in kls.values()]
-        if self.kl_constraint == "joint":
-            return bool(sum(means) <= self.max_kl)
-        return all(bool(kl <= self.max_kl) for kl in means)
+        return within_trust_region(kls, self.max_kl, per_head=self.kl_constraint != "joint")
 
     @torch.no_grad()
     def _report(
@@ -520,6 +507,34 @@ class TRPOLoss(LossModule):
             **{f"entropy_{k}": v for k, v in entropies.items()},
         }
         return TensorDict({k: torch.as_tensor(v, dtype=torch.float32) for k, v in out.items()})
+
+
+def output_fisher(out: TensorDictBase, params: list[Tensor],
+                  build: Callable[[TensorDictBase], D.Distribution],
+                  damping: float) -> GaussNewtonFisher:  # fmt: skip
+    """The Gauss-Newton Fisher-vector product of a policy whose distribution ``build`` makes
+    from the network's outputs ``out`` (with their graph to ``params``), at those outputs: the
+    KL terms (one per head) are taken from the detached policy there."""
+    keys = [k for k, v in out.items(True, True) if v.requires_grad]
+    reference = out.detach()
+    start = build(reference)
+
+    def kl_terms(leaves: list[Tensor]) -> dict[str, Tensor]:
+        values = reference.clone(False)
+        for key, leaf in zip(keys, leaves, strict=True):
+            values.set(key, leaf)
+        return {k: v.mean() for k, v in head_kls(start, build(values)).items()}
+
+    return GaussNewtonFisher([out.get(k) for k in keys], params, kl_terms, damping)
+
+
+def within_trust_region(kls: dict[str, Tensor], max_kl: float, per_head: bool) -> bool:
+    """Whether the mean KL of the whole policy (the sum over heads), or with ``per_head`` each
+    head's mean KL, is at most ``max_kl``."""
+    means = [kl.mean() for kl in kls.values()]
+    if per_head:
+        return all(bool(kl <= max_kl) for kl in means)
+    return bool(sum(means) <= max_kl)
 
 
 def _as_list(key: NestedKey | list[NestedKey]) -> list[NestedKey]:

@@ -1,5 +1,6 @@
-"""The training experiment: collect → update → log → evaluate → checkpoint, one iteration per
-on-policy batch of a TorchRL collector.
+"""The training experiment: collect → update → log → evaluate → checkpoint; the agent consumes
+the collector's batches and says when an iteration is complete (one on-policy batch for CADRL,
+the phases of a meta-iteration for MLCADRL; see :class:`~uav_torchrl.agents.base.Agent`).
 
 It is the only training code that reads Hydra's config; everything it calls takes typed
 arguments. ``resume=RUN_DIR`` continues the run kept in that dir from ``checkpoints/last.pt``.
@@ -50,6 +51,13 @@ EPISODE_REWARD = "episode_reward"
 MAY_BE_NAN = {"loss/explained_variance"}
 
 
+def fresh_networks(agent_cfg: DictConfig, checkpoint: dict | None) -> dict[str, Any]:
+    """Constructor overrides for an agent whose state comes from ``checkpoint``: no
+    ``init_from`` (the checkpoint's weights replace those anyway, and the source run need not
+    exist any more)."""
+    return {"init_from": None} if checkpoint is not None and "init_from" in agent_cfg else {}
+
+
 class Experiment:
     """One training run.
 
@@ -82,7 +90,8 @@ class Experiment:
             self._make_envs()
         self._stagger = self._stagger_groups()
         with config_scope("agent"):
-            self.agent = instantiate(self.cfg.agent, env=self.env, device=self.cfg.device)
+            self.agent = instantiate(self.cfg.agent, env=self.env, device=self.cfg.device,
+                                     **fresh_networks(self.cfg.agent, checkpoint))  # fmt: skip
         per_iteration = self.cfg.trainer.frames_per_batch * self.agent.batches_per_iteration
         if self.agent.batches_per_iteration > 1 and self.cfg.trainer.total_frames % per_iteration:
             raise ConfigError("trainer.total_frames", self.cfg.trainer.total_frames,

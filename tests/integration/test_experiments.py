@@ -1,0 +1,41 @@
+"""The experiment scripts end to end at a tiny scale: the task-change study (Fig. 7) trains
+every method on both tasks, reuses finished runs, and writes its curves, table and figure."""
+
+import json
+
+import pytest
+
+from uav_torchrl.experiments import task_change
+from uav_torchrl.experiments.common import mean_ci
+
+TINY = ["agent.actor.trunk_cells=[16]", "agent.actor.scorer_cells=[8]", "agent.critic.cells=[16]",
+        "trainer.compile_policy=false"]  # fmt: skip
+
+
+@pytest.mark.slow  # about 3 minutes: 11 training runs
+def test_task_change_runs_every_method_on_both_tasks_and_writes_its_report(tmp_path):
+    out, fig = tmp_path / "study", tmp_path / "fig.png"
+    args = ["--seeds", "0", "--out", str(out), "--episodes", "30", "--meta-iterations", "1",
+            "--source-frames", "2000", "--figure", str(fig), *TINY]  # fmt: skip
+    task_change.main(args)
+    summary = json.loads((out / "task_change.json").read_text())
+    curves = summary["curves"]["0"]
+    assert set(curves) == set(task_change.METHODS)
+    for method, phases in curves.items():
+        assert len(phases) == 2
+        for points in phases:
+            episodes = [e for e, _ in points]
+            assert episodes[0] == 0 and episodes[-1] == 30, (method, episodes)
+    assert [e for e, _ in curves["mlcadrl"][0]][:3] == [0, 5, 10]  # two inner steps of K = 5
+    table = (out / "task_change.md").read_text()
+    assert "| mlcadrl |" in table and "30 episodes" in table
+    assert fig.read_bytes()[:4] == b"\x89PNG"
+    stamp = (out / "seed0" / "phase1" / "cadrl" / "eval.json").stat().st_mtime
+    task_change.main(args)  # finished runs are reused
+    assert (out / "seed0" / "phase1" / "cadrl" / "eval.json").stat().st_mtime == stamp
+
+
+def test_mean_and_95_percent_interval():
+    mean, half = mean_ci([1.0, 2.0, 3.0])
+    assert mean == 2.0 and abs(half - 4.303 * 1.0 / 3**0.5) < 1e-3
+    assert mean_ci([5.0]) == (5.0, 0.0)
