@@ -56,3 +56,25 @@ def test_bench_cli_updates_only_its_section(tmp_path, capsys):
     assert "env-steps/s" in capsys.readouterr().out
     write_section(tmp_path / "new.md", f"{START}\nx\n{END}")
     assert "## Env throughput" in (tmp_path / "new.md").read_text()
+
+
+def test_meta_benchmark_section_says_which_targets_are_met(tmp_path):
+    from uav_torchrl.bench import meta
+
+    results = {
+        "sample_vectorized_s": 0.4, "sample_per_task_s": 3.0, "inner_s": 0.1, "outer_s": 2.5,
+        "critic_s": 0.7, "iteration_second_order_s": 3.5, "iteration_first_order_s": 1.0,
+        "forward_backward_s": 0.12, "passes_second_order": 12.0, "passes_first_order": 6.0,
+        "vectorized_speedup": 7.5, "floor_s": 1.44, "floor_ratio": 2.43,
+        "floor_ratio_math": 1.4, "first_order_speedup": 3.5,
+    }  # fmt: skip
+    text = meta.markdown(results, "python -m uav_torchrl.bench meta", "a machine")
+    assert "vectorised sampling >= 5x per task: **met** (7.5x)" in text
+    assert "second order within 1.5x of passes x forward_backward: **NOT met** (2.43x" in text
+    assert "second order under 6 s: **met**" in text
+    assert "first order >= 3x faster than second order: **met** (3.50x)" in text
+    path = tmp_path / "b.md"
+    write_section(path, text, "meta", "MLCADRL meta-iteration")
+    write_section(path, text.replace("a machine", "another"), "meta", "MLCADRL meta-iteration")
+    assert path.read_text().count("<!-- bench:meta:start -->") == 1
+    assert "another" in path.read_text() and "a machine" not in path.read_text()

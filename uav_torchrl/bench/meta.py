@@ -63,20 +63,41 @@ def run(tasks: int = 15, trajectories: int = 5, repeats: int = 3, device: str = 
 
         meta_iteration()  # warm-up
         agent.maml.passes = 0.0
+        critic = _timed(agent, "_fit_critic")
         iteration[first_order] = _median(meta_iteration, repeats)
         passes = agent.maml.passes / repeats
         name = "first_order" if first_order else "second_order"
         out[f"iteration_{name}_s"] = iteration[first_order]
         out[f"passes_{name}"] = passes
         if not first_order:
+            out["critic_s"] = statistics.median(critic)
             out.update(_parts(agent, repeats))
     out["sample_per_task_s"] = _per_task_sampling(agent, repeats)
     out["forward_backward_s"] = _forward_backward(agent, repeats)
     out["vectorized_speedup"] = out["sample_per_task_s"] / out["sample_vectorized_s"]
     out["floor_s"] = out["passes_second_order"] * out["forward_backward_s"]
     out["floor_ratio"] = out["iteration_second_order_s"] / out["floor_s"]
+    # the actor's gradient math alone: the iteration less its sampling and the critic's fit
+    math_s = out["iteration_second_order_s"] - 2 * out["sample_vectorized_s"] - out["critic_s"]
+    out["floor_ratio_math"] = math_s / out["floor_s"]
     out["first_order_speedup"] = out["iteration_second_order_s"] / out["iteration_first_order_s"]
     return out
+
+
+def _timed(agent: MLCADRL, method: str) -> list[float]:
+    """Wraps ``agent.<method>`` so that every call's seconds are appended to the list."""
+    times: list[float] = []
+    inner = getattr(agent, method)
+
+    def wrapper(*args, **kwargs):
+        start = time.perf_counter()
+        try:
+            return inner(*args, **kwargs)
+        finally:
+            times.append(time.perf_counter() - start)
+
+    setattr(agent, method, wrapper)
+    return times
 
 
 def _parts(agent: MLCADRL, repeats: int) -> dict[str, float]:
@@ -156,7 +177,10 @@ def markdown(results: dict, command: str, machine: str) -> str:
          f"{r['sample_per_task_s']:.3f} s"),
         ("inner step (baseline fit, GAE, vmapped inner gradients with their graph)",
          f"{r['inner_s']:.3f} s"),
-        ("outer step, second order (meta-gradient, CG 10, line search)", f"{r['outer_s']:.3f} s"),
+        ("outer step, second order (meta-gradient, CG 10, line search; with the critic's fit)",
+         f"{r['outer_s']:.3f} s"),
+        ("the critic's regression in it (3 epochs of minibatches of 64 over 15000 rows)",
+         f"{r['critic_s']:.3f} s"),
         ("meta-iteration, second order", f"{r['iteration_second_order_s']:.3f} s"),
         ("meta-iteration, first order", f"{r['iteration_first_order_s']:.3f} s"),
         ("forward+backward of the actor on a phase's samples",
@@ -169,7 +193,8 @@ def markdown(results: dict, command: str, machine: str) -> str:
          f"{r['vectorized_speedup']:.1f}x"),
         ("second order within 1.5x of passes x forward_backward",
          r["floor_ratio"] <= t["floor_ratio"],
-         f"{r['floor_ratio']:.2f}x of {r['floor_s']:.2f} s"),
+         f"{r['floor_ratio']:.2f}x of {r['floor_s']:.2f} s; without the two phases' sampling "
+         f"and the critic's fit {r['floor_ratio_math']:.2f}x"),
         ("second order under 6 s", r["iteration_second_order_s"] < t["second_order_s"],
          f"{r['iteration_second_order_s']:.2f} s"),
         ("first order >= 3x faster than second order",
