@@ -109,3 +109,11 @@ def test_meta_test_writes_the_adaptation_curve_of_mlcadrl_and_cadrl(tmp_path):
     assert [s["frames"] for s in saved["steps"]] == [0, 20, 40]  # K x T per step
     assert all(set(s["cost"]) == {"mean", "std", "n"} and s["cost"]["n"] == 4
                for s in saved["steps"])  # fmt: skip
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")
+def test_meta_training_runs_on_cuda_unchanged(tmp_path):
+    report = run(tmp_path, "device=cuda", "env.kernel=torch", "trainer.total_frames=120").run()
+    assert report["metrics"]["cost"]["n"] == 4
+    ckpt = torch.load(tmp_path / "run" / "checkpoints" / "last.pt", weights_only=True)
+    assert ckpt["iteration"] == 1
