@@ -23,3 +23,25 @@ def test_cadrl_default_budget_beats_the_aoi_heuristic_and_random(tmp_path):
         env.set_seed(cfg.seed + 1)  # the episodes of the final evaluation
         baseline = evaluate_policy(env, policy, episodes, env.max_episode_steps)
         assert cost < baseline["cost"]["mean"]
+
+
+@pytest.mark.slow
+def test_a_meta_trained_policy_adapts_to_held_out_tasks(tmp_path):
+    # 100 meta-iterations of the default agent=mlcadrl (about 8 minutes here); then the
+    # meta-test protocol on 20 held-out tasks x 10 episodes: three inner steps of 5 trajectories
+    # lower the deterministic cost, paired over the same episodes (the default budget's
+    # meta-policy: -31.4 +- 7.8 at k = 3, docs/results.md)
+    from uav_torchrl.training.evaluation import mean_ci
+
+    overrides = ["agent=mlcadrl", "trainer.total_frames=1500000", "trainer.eval_interval=1000",
+                 "logger=none", "trainer.progress=false", "compare_baselines=false",
+                 "agent.test_tasks.count=20", "trainer.eval_episodes=200"]  # fmt: skip
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        cfg = compose("config", overrides=overrides)
+    experiment = Experiment(cfg, tmp_path, name="mlcadrl")
+    experiment.run()
+    experiment.eval_env.set_seed(cfg.seed + 1)
+    curve, _ = experiment.agent.meta_test(experiment.eval_env, 3)
+    before, after = curve[0]["costs"], curve[-1]["costs"]
+    change, half = mean_ci([b - a for a, b in zip(before, after, strict=True)])
+    assert change + half < 0, (change, half)
