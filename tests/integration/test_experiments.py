@@ -33,6 +33,9 @@ def test_task_change_runs_every_method_on_both_tasks_and_writes_its_report(tmp_p
     stamp = (out / "seed0" / "phase1" / "cadrl" / "eval.json").stat().st_mtime
     task_change.main(args)  # finished runs are reused
     assert (out / "seed0" / "phase1" / "cadrl" / "eval.json").stat().st_mtime == stamp
+    other = [a if a != "1" else "2" for a in args]  # another meta-training budget, same --out
+    with pytest.raises(ValueError, match="other overrides"):
+        task_change.main(other)
 
 
 def test_mean_and_95_percent_interval():

@@ -25,10 +25,21 @@ def train_config(overrides: Sequence[str]) -> DictConfig:
 
 def train(overrides: Sequence[str], run_dir: Path, name: str) -> Path:
     """Trains the run of ``overrides`` in ``run_dir``; a run dir that holds its ``eval.json``
-    is reused, one with a checkpoint but no ``eval.json`` (killed) is resumed."""
+    is reused, one with a checkpoint but no ``eval.json`` (killed) is resumed. A run dir made
+    with other overrides (another budget, say) is an error, not silently reused."""
+    overrides = list(overrides)
+    record = run_dir / "overrides.json"
+    if record.exists() and json.loads(record.read_text()) != overrides:
+        previous = set(json.loads(record.read_text()))
+        raise ValueError(
+            f"{run_dir} was made with other overrides: only there "
+            f"{sorted(previous - set(overrides))}, only now {sorted(set(overrides) - previous)}; "
+            "pick another --out or delete it"
+        )
     if (run_dir / "eval.json").exists():
         return run_dir
-    overrides = list(overrides)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    record.write_text(json.dumps(overrides))
     if (run_dir / "checkpoints" / "last.pt").exists():
         overrides.append(f"resume={run_dir}")
     Experiment(train_config(overrides), run_dir, name=name).run()

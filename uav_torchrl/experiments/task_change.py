@@ -60,7 +60,8 @@ def pretrain(seed: int, out: Path, meta_iterations: int, source_frames: int,
     base = out / f"seed{seed}" / "pretrain"
     frames = meta_frames(meta_iterations, extra)
     runs = {
-        "mlcadrl": (["agent=mlcadrl", f"trainer.total_frames={frames}"], "mlcadrl"),
+        "mlcadrl": (["agent=mlcadrl", f"trainer.total_frames={frames}",
+                     f"trainer.eval_interval={meta_iterations}"], "mlcadrl"),  # fmt: skip
         "cadrl_dr": (["agent=cadrl_dr", f"trainer.total_frames={frames}"], "cadrl_dr"),
         "source": (["agent=cadrl", f"trainer.total_frames={source_frames}"], "cadrl"),
     }
