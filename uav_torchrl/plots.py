@@ -49,8 +49,13 @@ def learning_curve(run_dir: Path, out: Path, metric: str | None = None,
     ax.set_xlabel("collected frames")
     ax.set_ylabel(name)
     ax.set_title(title or run_dir.name)
-    ax.grid(alpha=0.3)
     ax.legend()
+    return save_figure(fig, ax, out)
+
+
+def save_figure(fig, ax, out: Path) -> Path:
+    """Grid, tight layout and a PNG at ``out`` (its folder made); the figure is closed."""
+    ax.grid(alpha=0.3)
     fig.tight_layout()
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=120)

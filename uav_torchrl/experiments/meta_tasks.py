@@ -66,10 +66,7 @@ def main(argv: list[str] | None = None) -> None:
 def figure(results: dict[int, list[dict]], path: Path, iterations: int) -> None:
     """Final cost (solid) and meta-training time (dashed) against ``I``, mean and 95%
     interval over seeds."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from uav_torchrl.plots import plt, save_figure  # the Agg backend
 
     xs = sorted(results)
     fig, ax = plt.subplots(figsize=(6.5, 4))
@@ -86,11 +83,7 @@ def figure(results: dict[int, list[dict]], path: Path, iterations: int) -> None:
     ax.set_title(f"MLCADRL after {iterations} meta-iterations (95% intervals over seeds)")
     handles = ax.get_legend_handles_labels()[0] + twin.get_legend_handles_labels()[0]
     ax.legend(handles=handles, fontsize=8)
-    ax.grid(alpha=0.3)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    save_figure(fig, ax, path)
 
 
 if __name__ == "__main__":

@@ -59,9 +59,10 @@ def pretrain(seed: int, out: Path, meta_iterations: int, source_frames: int,
     """The meta-policy, the domain-randomised policy (as many frames) and the TL source."""
     base = out / f"seed{seed}" / "pretrain"
     frames = meta_frames(meta_iterations, extra)
+    meta = ["agent=mlcadrl", f"trainer.total_frames={frames}",
+            f"trainer.eval_interval={meta_iterations}"]  # fmt: skip
     runs = {
-        "mlcadrl": (["agent=mlcadrl", f"trainer.total_frames={frames}",
-                     f"trainer.eval_interval={meta_iterations}"], "mlcadrl"),  # fmt: skip
+        "mlcadrl": (meta, "mlcadrl"),
         "cadrl_dr": (["agent=cadrl_dr", f"trainer.total_frames={frames}"], "cadrl_dr"),
         "source": (["agent=cadrl", f"trainer.total_frames={source_frames}"], "cadrl"),
     }
@@ -146,10 +147,7 @@ def table(results: dict[int, dict], episodes: int, budgets: dict[str, str]) -> s
 
 def figure(results: dict[int, dict], episodes: int, path: Path) -> None:
     """Cost against episodes (both tasks), mean and 95% interval over seeds per method."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from uav_torchrl.plots import plt, save_figure  # the Agg backend
 
     fig, ax = plt.subplots(figsize=(8, 4.5))
     for i, method in enumerate(METHODS):
@@ -167,12 +165,8 @@ def figure(results: dict[int, dict], episodes: int, path: Path) -> None:
     ax.set_ylabel("deterministic cost (20 evaluation episodes)")
     ax.set_title(f"Task change at episode {episodes}: mean and 95% interval over "
                  f"{len(results)} seeds")  # fmt: skip
-    ax.grid(alpha=0.3)
     ax.legend()
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    save_figure(fig, ax, path)
 
 
 def main(argv: list[str] | None = None) -> None:
