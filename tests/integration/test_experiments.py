@@ -2,10 +2,11 @@
 every method on both tasks, reuses finished runs, and writes its curves, table and figure."""
 
 import json
+import signal
 
 import pytest
 
-from uav_torchrl.experiments import task_change
+from uav_torchrl.experiments import common, task_change
 from uav_torchrl.experiments.common import mean_ci
 
 TINY = ["agent.actor.trunk_cells=[16]", "agent.actor.scorer_cells=[8]", "agent.critic.cells=[16]",
@@ -42,3 +43,25 @@ def test_mean_and_95_percent_interval():
     mean, half = mean_ci([1.0, 2.0, 3.0])
     assert mean == 2.0 and abs(half - 4.303 * 1.0 / 3**0.5) < 1e-3
     assert mean_ci([5.0]) == (5.0, 0.0)
+
+
+def test_a_stop_signal_stops_the_study_with_the_signal_exit_status(tmp_path, monkeypatch, capsys):
+    def stopped(self):  # what Experiment.run does after SIGTERM: checkpoint, return None
+        self.stopped_by = signal.SIGTERM
+        return None
+
+    monkeypatch.setattr(common.Experiment, "run", stopped)
+    with pytest.raises(SystemExit) as stop:
+        common.train(["trainer=smoke", "logger=none"], tmp_path / "run", "cadrl")
+    assert stop.value.code == 143
+    assert "SIGTERM stopped" in capsys.readouterr().err
+
+
+def test_a_run_dir_made_with_other_overrides_is_not_reused(tmp_path):
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "overrides.json").write_text(json.dumps(["trainer=smoke", "seed=0"]))
+    (run / "eval.json").write_text("{}")
+    with pytest.raises(ValueError, match=r"only there \['seed=0'\], only now \['seed=1'\]"):
+        common.train(["trainer=smoke", "seed=1"], run, "cadrl")
+    assert common.train(["trainer=smoke", "seed=0"], run, "cadrl") == run  # same: reused

@@ -5,6 +5,8 @@ curve (and, re-exported, the mean and 95% interval over seeds)."""
 from __future__ import annotations
 
 import json
+import signal
+import sys
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -26,7 +28,8 @@ def train_config(overrides: Sequence[str]) -> DictConfig:
 def train(overrides: Sequence[str], run_dir: Path, name: str) -> Path:
     """Trains the run of ``overrides`` in ``run_dir``; a run dir that holds its ``eval.json``
     is reused, one with a checkpoint but no ``eval.json`` (killed) is resumed. A run dir made
-    with other overrides (another budget, say) is an error, not silently reused."""
+    with other overrides (another budget, say) is an error, not silently reused. A stop signal
+    (SIGINT, SIGTERM) ends the run with its checkpoint and exits with 128 + its number."""
     overrides = list(overrides)
     record = run_dir / "overrides.json"
     if record.exists() and json.loads(record.read_text()) != overrides:
@@ -42,7 +45,12 @@ def train(overrides: Sequence[str], run_dir: Path, name: str) -> Path:
     record.write_text(json.dumps(overrides))
     if (run_dir / "checkpoints" / "last.pt").exists():
         overrides.append(f"resume={run_dir}")
-    Experiment(train_config(overrides), run_dir, name=name).run()
+    experiment = Experiment(train_config(overrides), run_dir, name=name)
+    if experiment.run() is None:  # a stop signal: the run checkpointed; stop the whole study
+        signum = experiment.stopped_by
+        print(f"{signal.Signals(signum).name} stopped {run_dir} (checkpointed); the same "
+              "command continues the study", file=sys.stderr)  # fmt: skip
+        raise SystemExit(128 + signum)
     return run_dir
 
 
