@@ -73,7 +73,8 @@ def pretrain(seed: int, out: Path, meta_iterations: int, source_frames: int,
 def adapt_meta_policy(meta_run: Path, task: list[str], seed: int,
                       out: Path) -> tuple[list, Path]:  # fmt: skip
     """MLCADRL's start on a task: its adaptation curve (episodes 0, 5, 10) on the fine-tuning
-    runs' evaluation episodes, and a checkpoint of the adapted actor to fine-tune from."""
+    runs' evaluation episodes, and a checkpoint of the adapted actor (with the meta-training's
+    critic, when it trained one) to fine-tune from."""
     init = out / "adapted.pt"
     saved = out / "adaptation.json"
     if init.exists() and saved.exists():
@@ -90,11 +91,13 @@ def adapt_meta_policy(meta_run: Path, task: list[str], seed: int,
     )  # fmt: skip
     adapted = {k.removeprefix("actor."): v[0] for k, v in params.items()}
     state = {**agent.actor.state_dict(), **adapted}
+    modules = {f"actor.{k}": v for k, v in state.items()}
+    if agent.baseline == "critic":  # the meta-training's critic starts the fine-tuning's
+        modules.update({f"critic.{k}": v for k, v in agent.critic.state_dict().items()})
     out.mkdir(parents=True, exist_ok=True)
     save_checkpoint(init, {
         "iteration": 0, "frames": 0, "rng": rng_state(), "name": "mlcadrl-adapted",
-        "agent": {"modules": {f"actor.{k}": v for k, v in state.items()}},
-        "config": {"agent": {"baseline": "linear"}},
+        "agent": {"modules": modules}, "config": {"agent": {"baseline": agent.baseline}},
     })  # fmt: skip
     curve_points = [(p["frames"] / 100, p["metrics"]["cost"]["mean"]) for p in points]
     saved.write_text(json.dumps(curve_points))
