@@ -18,7 +18,8 @@ Fine-tuning is CADRL's TRPO with batches of 10 whole episodes, evaluated (determ
 episodes of seed + 1, the same for every method) before training and after every batch. Writes
 ``<out>/task_change.json`` (every curve), ``task_change.md`` (the table of the cost 0, 10, 50,
 200 and ``episodes`` episodes after the switch, mean and 95% interval over seeds, with each
-method's pretraining budget) and the figure ``--figure``. Finished runs are reused, so an
+method's pretraining budget, and the AoI heuristic's and random's cost on the same evaluation
+episodes) and the figure ``--figure``. Finished runs are reused, so an
 interrupted study continues where it stopped.
 """
 
@@ -30,11 +31,13 @@ from pathlib import Path
 
 from hydra.utils import instantiate
 
+from uav_torchrl.agents.heuristics import greedy_policy, random_policy
 from uav_torchrl.envs import default_task
 from uav_torchrl.evaluate import load_agent
 from uav_torchrl.experiments.common import curve, mean_ci, meta_frames, train, train_config
 from uav_torchrl.meta.adaptation import adaptation_curve
 from uav_torchrl.training.checkpoint import rng_state, save_checkpoint
+from uav_torchrl.training.evaluation import evaluate_policy
 
 METHODS = ("mlcadrl", "tlcadrl", "cadrl", "cadrl_dr")
 TASKS = (["env.n_sensors=16", "env.max_sensors=20", "env.task_seed=101"],
@@ -104,6 +107,19 @@ def adapt_meta_policy(meta_run: Path, task: list[str], seed: int,
     return curve_points, init
 
 
+def heuristic_costs(seed: int) -> dict[str, list[float]]:
+    """The AoI heuristic's and random's cost on each task's evaluation episodes (those of the
+    fine-tuning runs): ``{"greedy": [task 0, task 1], "random": [...]}``."""
+    out: dict[str, list[float]] = {"greedy": [], "random": []}
+    for task in TASKS:
+        cfg = train_config(["agent=cadrl", *task])
+        for label, make in (("greedy", greedy_policy), ("random", random_policy)):
+            env = instantiate(cfg.env, batch_size=[20], seed=seed + 1, device="cpu")
+            metrics = evaluate_policy(env, make(env), 20, env.max_episode_steps)
+            out[label].append(metrics["cost"]["mean"])
+    return out
+
+
 def run_seed(seed: int, out: Path, episodes: int, meta_iterations: int, source_frames: int,
              extra: list[str]) -> dict:  # fmt: skip
     """Every method's two phases for one seed: ``{method: [phase curve, phase curve]}``."""
@@ -134,8 +150,10 @@ def cost_at(points: list[tuple[float, float]], episodes: float) -> float:
     return [c for e, c in points if e <= episodes + 1e-9][-1]
 
 
-def table(results: dict[int, dict], episodes: int, budgets: dict[str, str]) -> str:
-    """The markdown table of the cost after the switch (mean ± 95% interval over seeds)."""
+def table(results: dict[int, dict], episodes: int, budgets: dict[str, str],
+          heuristics: dict[int, dict[str, list[float]]]) -> str:  # fmt: skip
+    """The markdown table of the cost after the switch (mean ± 95% interval over seeds), with
+    the heuristics' cost on the same evaluation episodes of the second task."""
     marks = (*(m for m in MARKS if m < episodes), episodes)
     head = " | ".join(f"{m} episodes" for m in marks)
     lines = [f"| method | pretraining | {head} |", "|---|---|" + "---:|" * len(marks)]
@@ -145,11 +163,17 @@ def table(results: dict[int, dict], episodes: int, budgets: dict[str, str]) -> s
             mean, half = mean_ci([cost_at(r[method][1], mark) for r in results.values()])
             cells.append(f"{mean:.1f} ± {half:.1f}")
         lines.append(f"| {method} | {budgets[method]} | " + " | ".join(cells) + " |")
+    for label, name in (("greedy", "AoI heuristic"), ("random", "random")):
+        mean, half = mean_ci([h[label][1] for h in heuristics.values()])
+        lines.append(f"| {name} | none | " + " | ".join([f"{mean:.1f} ± {half:.1f}"] * len(marks))
+                     + " |")  # fmt: skip
     return "\n".join(lines)
 
 
-def figure(results: dict[int, dict], episodes: int, path: Path) -> None:
-    """Cost against episodes (both tasks), mean and 95% interval over seeds per method."""
+def figure(results: dict[int, dict], episodes: int, path: Path,
+           heuristics: dict[int, dict[str, list[float]]]) -> None:  # fmt: skip
+    """Cost against episodes (both tasks), mean and 95% interval over seeds per method; the AoI
+    heuristic's mean cost on each task dashed."""
     from uav_torchrl.plots import plt, save_figure  # the Agg backend
 
     fig, ax = plt.subplots(figsize=(8, 4.5))
@@ -163,6 +187,10 @@ def figure(results: dict[int, dict], episodes: int, path: Path) -> None:
             ax.plot(x, mean, color=f"C{i}", lw=1.5, label=method if phase == 0 else None)
             ax.fill_between(x, [m - h for m, h in stats], [m + h for m, h in stats],
                             color=f"C{i}", alpha=0.2)  # fmt: skip
+    for phase in (0, 1):
+        mean = mean_ci([h["greedy"][phase] for h in heuristics.values()])[0]
+        ax.hlines(mean, phase * episodes, (phase + 1) * episodes, colors="k", linestyles="--",
+                  lw=1, label="AoI heuristic" if phase == 0 else None)  # fmt: skip
     ax.axvline(episodes, color="k", ls=":", lw=1)
     ax.set_xlabel("episodes (16-SN task, then 12-SN task at new positions)")
     ax.set_ylabel("deterministic cost (20 evaluation episodes)")
@@ -201,13 +229,15 @@ def main(argv: list[str] | None = None) -> None:
                "cadrl_dr": f"{frames / 1e6:g}M frames across tasks",
                "tlcadrl": f"{args.source_frames / 1e3:g}k frames on the 20-SN task",
                "cadrl": "none"}  # fmt: skip
+    heuristics = {s: heuristic_costs(s) for s in args.seeds}
     summary = {"episodes": args.episodes, "seeds": args.seeds, "budgets": budgets,
-               "curves": {str(s): r for s, r in results.items()}}  # fmt: skip
+               "curves": {str(s): r for s, r in results.items()},
+               "heuristics": {str(s): h for s, h in heuristics.items()}}  # fmt: skip
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "task_change.json").write_text(json.dumps(summary, indent=1))
-    text = table(results, args.episodes, budgets)
+    text = table(results, args.episodes, budgets, heuristics)
     (args.out / "task_change.md").write_text(text + "\n")
-    figure(results, args.episodes, args.figure)
+    figure(results, args.episodes, args.figure, heuristics)
     print(text)
     print(f"wrote {args.out / 'task_change.json'}, {args.out / 'task_change.md'}, {args.figure}")
 
