@@ -14,7 +14,7 @@ TINY = ["agent.actor.trunk_cells=[16]", "agent.actor.scorer_cells=[8]", "agent.c
 
 
 @pytest.mark.slow  # about 3 minutes: 11 training runs
-def test_task_change_runs_every_method_on_both_tasks_and_writes_its_report(tmp_path):
+def test_task_change_runs_every_method_on_both_tasks_and_writes_its_report(tmp_path, capsys):
     out, fig = tmp_path / "study", tmp_path / "fig.png"
     args = ["--seeds", "0", "--out", str(out), "--episodes", "30", "--meta-iterations", "1",
             "--source-frames", "2000", "--figure", str(fig), *TINY]  # fmt: skip
@@ -37,8 +37,11 @@ def test_task_change_runs_every_method_on_both_tasks_and_writes_its_report(tmp_p
     task_change.main(args)  # finished runs are reused
     assert (out / "seed0" / "phase1" / "cadrl" / "eval.json").stat().st_mtime == stamp
     other = [a if a != "1" else "2" for a in args]  # another meta-training budget, same --out
-    with pytest.raises(ValueError, match="other overrides"):
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as error:
         task_change.main(other)
+    assert error.value.code == 2
+    assert "error:" in capsys.readouterr().err  # one line naming the run dir and the overrides
 
 
 def test_mean_and_95_percent_interval():
@@ -67,3 +70,11 @@ def test_a_run_dir_made_with_other_overrides_is_not_reused(tmp_path):
     with pytest.raises(ValueError, match=r"only there \['seed=0'\], only now \['seed=1'\]"):
         common.train(["trainer=smoke", "seed=1"], run, "cadrl")
     assert common.train(["trainer=smoke", "seed=0"], run, "cadrl") == run  # same: reused
+
+
+def test_a_bad_override_is_one_line_and_exit_status_2(tmp_path, capsys):
+    with pytest.raises(SystemExit) as error:
+        task_change.main(["--out", str(tmp_path), "--seeds", "0", "--", "agent.gamma=2.0"])
+    assert error.value.code == 2
+    err = capsys.readouterr().err
+    assert "gamma" in err and "Traceback" not in err and len(err.strip().splitlines()) == 1

@@ -14,7 +14,7 @@ import argparse
 import json
 from pathlib import Path
 
-from uav_torchrl.experiments.common import mean_ci, meta_frames, train
+from uav_torchrl.experiments.common import mean_ci, meta_frames, study_errors, train
 from uav_torchrl.training.logging import read_rows
 
 QUIET = ["logger=none", "compare_baselines=false", "trainer.progress=false"]
@@ -46,8 +46,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--out", type=Path, default=Path("outputs/meta_tasks"))
     parser.add_argument("--figure", type=Path, default=Path("docs/figures/fig6_meta_tasks.png"))
     args = parser.parse_args(argv)
-    results = {i: [run(i, s, args.meta_iterations, args.out) for s in args.seeds]
-               for i in args.tasks}  # fmt: skip
+    with study_errors(parser.prog):
+        results = {i: [run(i, s, args.meta_iterations, args.out) for s in args.seeds]
+                   for i in args.tasks}  # fmt: skip
     lines = ["| I | cost after adaptation | cost before adaptation | meta-training time (s) |",
              "|---:|---:|---:|---:|"]  # fmt: skip
     for i, rs in results.items():

@@ -34,7 +34,14 @@ from hydra.utils import instantiate
 from uav_torchrl.agents.heuristics import greedy_policy, random_policy
 from uav_torchrl.envs import default_task
 from uav_torchrl.evaluate import load_agent
-from uav_torchrl.experiments.common import curve, mean_ci, meta_frames, train, train_config
+from uav_torchrl.experiments.common import (
+    curve,
+    mean_ci,
+    meta_frames,
+    study_errors,
+    train,
+    train_config,
+)
 from uav_torchrl.meta.adaptation import adaptation_curve
 from uav_torchrl.training.checkpoint import rng_state, save_checkpoint
 from uav_torchrl.training.evaluation import evaluate_policy
@@ -218,10 +225,20 @@ def main(argv: list[str] | None = None) -> None:
         help="TLCADRL's training on its source task (make train's budget)",
     )
     parser.add_argument("--figure", type=Path, default=Path("docs/figures/fig7_task_change.png"))
-    parser.add_argument("overrides", nargs="*", help="config overrides for every run (key=value)")
+    parser.add_argument(
+        "overrides",
+        nargs="*",
+        help="config overrides for every run (key=value; after -- when they follow --seeds)",
+    )
     args = parser.parse_args(argv)
     if args.episodes % 10 or args.episodes <= 10 * ADAPT_STEPS:
         parser.error(f"--episodes {args.episodes}: a multiple of 10 above {10 * ADAPT_STEPS}")
+    with study_errors(parser.prog):
+        report(args)
+
+
+def report(args: argparse.Namespace) -> None:
+    """Runs (or reuses) every seed's runs and writes the curves, the table and the figure."""
     results = {s: run_seed(s, args.out, args.episodes, args.meta_iterations,
                            args.source_frames, args.overrides) for s in args.seeds}  # fmt: skip
     frames = meta_frames(args.meta_iterations, args.overrides)
