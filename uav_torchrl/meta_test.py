@@ -21,7 +21,7 @@ from hydra.core.hydra_config import HydraConfig
 from hydra.utils import instantiate
 from omegaconf import DictConfig
 
-from uav_torchrl.agents.heuristics import greedy_policy, random_policy
+from uav_torchrl.agents.heuristics import evaluate_baselines
 from uav_torchrl.agents.mlcadrl import MLCADRL, held_out_tasks
 from uav_torchrl.cli import entry_point
 from uav_torchrl.envs import Task
@@ -29,7 +29,7 @@ from uav_torchrl.errors import check_number, config_scope
 from uav_torchrl.evaluate import load_agent
 from uav_torchrl.meta import MAML
 from uav_torchrl.meta.adaptation import adaptation_curve
-from uav_torchrl.training.evaluation import evaluate_episodes, mean_ci
+from uav_torchrl.training.evaluation import mean_ci
 from uav_torchrl.utils import tune_allocator
 
 log = logging.getLogger("uav_torchrl.meta_test")
@@ -64,7 +64,8 @@ def run(cfg: DictConfig, output_dir: Path) -> dict:
     path = Path(mt.output) if mt.output else output_dir / "meta_test.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(report, indent=2))
-    heuristics = _heuristics(env, cfg.seed, mt.episodes * count)
+    played = evaluate_baselines(env, cfg.seed, mt.episodes * count)  # the held-out tasks' episodes
+    heuristics = {label: metrics["cost"] for label, metrics in played.items()}
     episodes = path.with_name(path.stem + "_episodes.json")  # each episode's cost, for pairing
     episodes.write_text(json.dumps({"steps": [p["costs"] for p in curve],
                                     **{k: v.tolist() for k, v in heuristics.items()}}))  # fmt: skip
@@ -82,16 +83,6 @@ def run(cfg: DictConfig, output_dir: Path) -> dict:
                      f"{costs.std():.1f}")  # fmt: skip
     log.info("%s\nwrote %s and %s", "\n".join(lines), path, episodes)
     return report
-
-
-def _heuristics(env, seed: int, episodes: int) -> dict[str, torch.Tensor]:
-    """Each episode's cost of the AoI heuristic and random on the evaluation episodes (the env
-    holds the held-out tasks; it is reseeded as for the adapted policies)."""
-    out = {}
-    for label, make in (("greedy", greedy_policy), ("random", random_policy)):
-        env.set_seed(seed)
-        out[label] = evaluate_episodes(env, make(env), episodes, env.max_episode_steps)["cost"]
-    return out
 
 
 def _held_out(agent, saved: dict, mt: DictConfig, config) -> Task:

@@ -18,10 +18,10 @@ import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
-from uav_torchrl.agents.heuristics import greedy_policy, random_policy
+from uav_torchrl.agents.heuristics import evaluate_baselines
 from uav_torchrl.cli import entry_point
 from uav_torchrl.errors import EXIT_SIGNAL_BASE
-from uav_torchrl.training.evaluation import evaluate_policy, format_table
+from uav_torchrl.training.evaluation import format_table, summarize
 from uav_torchrl.training.experiment import Experiment
 from uav_torchrl.training.resume import resumed_config
 from uav_torchrl.utils import tune_allocator
@@ -47,11 +47,8 @@ def main(cfg: DictConfig) -> None:
     rows = {name: report["metrics"]}
     env = experiment.eval_env
     if cfg.compare_baselines and hasattr(env, "tasks"):
-        baselines = {}
-        for label, make in (("greedy", greedy_policy), ("random", random_policy)):
-            env.set_seed(cfg.seed + 1)  # the evaluation episodes the agent was scored on
-            baselines[label] = evaluate_policy(env, make(env), cfg.trainer.eval_episodes,
-                                               env.max_episode_steps)  # fmt: skip
+        played = evaluate_baselines(env, cfg.seed + 1, cfg.trainer.eval_episodes)  # its episodes
+        baselines = {label: summarize(metrics) for label, metrics in played.items()}
         (experiment.run_dir / "baselines.json").write_text(json.dumps(baselines, indent=2))
         rows.update(baselines)
     log.info("results:\n%s", format_table(rows))

@@ -15,6 +15,7 @@ from torch import Tensor, nn
 
 from uav_torchrl.envs import keys as K
 from uav_torchrl.envs.config import UAVEnvConfig
+from uav_torchrl.training.evaluation import evaluate_episodes
 
 _ACTION_KEYS = [K.MOVE, K.SCHEDULE, K.OFFLOAD]
 
@@ -116,3 +117,18 @@ def random_policy(env, seed: int = 0) -> TensorDictModule:
 def idle_policy(env) -> TensorDictModule:
     """Hover-idle (``policy=idle``)."""
     return TensorDictModule(HoverIdle(), in_keys=[K.SCHEDULE_MASK], out_keys=_ACTION_KEYS)
+
+
+# The heuristics every learned policy is compared with, on its own evaluation episodes.
+BASELINES = {"greedy": greedy_policy, "random": random_policy}
+
+
+def evaluate_baselines(env, seed: int, episodes: int) -> dict[str, dict[str, Tensor]]:
+    """Each metric per episode ``[episodes]`` of the AoI heuristic and random, ``env`` reseeded
+    with ``seed`` before each so that both play the episodes a policy evaluated after
+    ``env.set_seed(seed)`` played."""
+    out = {}
+    for label, make in BASELINES.items():
+        env.set_seed(seed)
+        out[label] = evaluate_episodes(env, make(env), episodes, env.max_episode_steps)
+    return out

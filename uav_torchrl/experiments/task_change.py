@@ -31,7 +31,7 @@ from pathlib import Path
 
 from hydra.utils import instantiate
 
-from uav_torchrl.agents.heuristics import greedy_policy, random_policy
+from uav_torchrl.agents.heuristics import evaluate_baselines
 from uav_torchrl.envs import default_task
 from uav_torchrl.evaluate import load_agent
 from uav_torchrl.experiments.common import (
@@ -44,7 +44,6 @@ from uav_torchrl.experiments.common import (
 )
 from uav_torchrl.meta.adaptation import adaptation_curve
 from uav_torchrl.training.checkpoint import rng_state, save_checkpoint
-from uav_torchrl.training.evaluation import evaluate_policy
 
 METHODS = ("mlcadrl", "tlcadrl", "cadrl", "cadrl_dr")
 TASKS = (["env.n_sensors=16", "env.max_sensors=20", "env.task_seed=101"],
@@ -117,13 +116,11 @@ def adapt_meta_policy(meta_run: Path, task: list[str], seed: int,
 def heuristic_costs(seed: int) -> dict[str, list[float]]:
     """The AoI heuristic's and random's cost on each task's evaluation episodes (those of the
     fine-tuning runs): ``{"greedy": [task 0, task 1], "random": [...]}``."""
-    out: dict[str, list[float]] = {"greedy": [], "random": []}
+    out: dict[str, list[float]] = {}
     for task in TASKS:
-        cfg = train_config(["agent=cadrl", *task])
-        for label, make in (("greedy", greedy_policy), ("random", random_policy)):
-            env = instantiate(cfg.env, batch_size=[20], seed=seed + 1, device="cpu")
-            metrics = evaluate_policy(env, make(env), 20, env.max_episode_steps)
-            out[label].append(metrics["cost"]["mean"])
+        env = instantiate(train_config(["agent=cadrl", *task]).env, batch_size=[20], device="cpu")
+        for label, metrics in evaluate_baselines(env, seed + 1, 20).items():
+            out.setdefault(label, []).append(metrics["cost"].double().mean().item())
     return out
 
 
