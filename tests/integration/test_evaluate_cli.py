@@ -27,7 +27,7 @@ def test_env_yaml_values_equal_the_dataclass_defaults():
     assert set(env) == set(UAVEnvConfig().to_dict())
 
 
-@pytest.mark.parametrize("policy", ["greedy", "random", "idle"])
+@pytest.mark.parametrize("policy", ["greedy", "greedy_tuned", "random", "idle"])
 def test_report_schema(tmp_path, policy):
     cfg = composed(
         f"policy={policy}",

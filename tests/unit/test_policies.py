@@ -6,8 +6,16 @@ import pytest
 import torch
 
 from tests.conftest import ALWAYS_ARRIVE, make_env, step
-from uav_torchrl.agents.heuristics import greedy_policy, idle_policy, random_policy
+from uav_torchrl.agents.heuristics import (
+    TUNING_SEED_OFFSET,
+    evaluate_baselines,
+    greedy_policy,
+    idle_policy,
+    random_policy,
+    tune_greedy_speed,
+)
 from uav_torchrl.envs import keys as K
+from uav_torchrl.errors import ConfigError
 from uav_torchrl.training.evaluation import evaluate_policy
 
 
@@ -68,3 +76,35 @@ def test_greedy_beats_random_on_the_default_task():
     greedy = evaluate_policy(env, greedy_policy(env), 32, 100)["cost"]["mean"]
     rand = evaluate_policy(env, random_policy(env), 32, 100)["cost"]["mean"]
     assert greedy < 0.95 * rand
+
+
+def test_greedy_speed_caps_the_flight_and_cruise_never_hovers():
+    env = make_env(1, n_sensors=1, sensor_positions=[[100.0, 160.0]])
+    td = env.reset()
+    assert greedy_policy(env, speed=10.0)(td.clone())[K.MOVE][0, 0].item() == 10.0
+    near = make_env(1, n_sensors=1, sensor_positions=[[1.0, 160.0]])
+    td = near.reset()
+    assert greedy_policy(near, speed=10.0)(td.clone())[K.MOVE][0, 0].item() == 4.0  # lands
+    assert greedy_policy(near, speed=10.0, cruise=True)(td.clone())[K.MOVE][0, 0].item() == 10.0
+    rollout = near.rollout(30, greedy_policy(near, speed=10.0, cruise=True))
+    assert rollout[K.MOVE][..., 0].eq(10.0).all()  # circles the sensor at 10 m/s
+
+
+@pytest.mark.parametrize("speed", [0.0, -1.0, 25.0, "fast"])
+def test_a_bad_greedy_speed_names_the_field(speed):
+    with pytest.raises(ConfigError, match=r"policy\.speed=.* allowed a number in \(0, 20\]"):
+        greedy_policy(make_env(1), speed=speed)
+
+
+def test_the_tuned_heuristic_picks_the_speed_of_lowest_cost_on_other_episodes():
+    env = make_env(16, seed=0)
+    speed = tune_greedy_speed(env, seed=3, episodes=16, speeds=(6.0, 10.0, 20.0))
+    costs = {}
+    for v in (6.0, 10.0, 20.0):
+        env.set_seed(3 + TUNING_SEED_OFFSET)
+        costs[v] = evaluate_policy(env, greedy_policy(env, v, cruise=True), 16, 100)["cost"]["mean"]
+    assert speed == min(costs, key=costs.get) == 10.0
+    played = evaluate_baselines(env, seed=3, episodes=16)
+    assert set(played) == {"greedy", "greedy_tuned", "random"}
+    assert played["greedy_tuned"]["speed"].eq(10.0).all()
+    assert played["greedy_tuned"]["cost"].mean() < 0.9 * played["greedy"]["cost"].mean()
