@@ -1,8 +1,11 @@
-"""Figures from run dirs: ``python -m uav_torchrl.plots learning-curve RUN_DIR --out FILE.png``.
+"""Figures from run dirs: ``python -m uav_torchrl.plots learning-curve RUN_DIR --out FILE.png``
+and ``python -m uav_torchrl.plots curves --run LABEL=DIR ... --out FILE.png``.
 
 The learning curve shows the evaluated metric (default ``eval/cost``) and the training-episode
 metric against collected frames, with the baselines of ``RUN_DIR/baselines.json`` (written by
-the train entry point) as horizontal lines.
+the train entry point) as horizontal lines. ``curves`` puts several agents in one figure (the
+paper's Fig. 3): per label the mean and 95% interval over its runs (a run dir, or a multirun
+dir whose job folders are its seeds), and the heuristics of the runs' ``baselines.json``.
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
+from uav_torchrl.training.evaluation import mean_ci
 from uav_torchrl.training.logging import read_rows
 
 
@@ -50,6 +54,57 @@ def learning_curve(run_dir: Path, out: Path, metric: str | None = None,
     ax.set_ylabel(name)
     ax.set_title(title or run_dir.name)
     ax.legend()
+    return save_figure(fig, ax, out)
+
+
+def run_dirs(path: Path) -> list[Path]:
+    """``path`` if it is a run dir (it holds ``metrics.csv``), else its job folders that are."""
+    if (path / "metrics.csv").is_file():
+        return [path]
+    found = (
+        sorted(p for p in path.glob("*") if (p / "metrics.csv").is_file()) if path.is_dir() else []
+    )
+    if not found:
+        raise ValueError(f"{path} is neither a run dir nor a multirun dir of run dirs")
+    return found
+
+
+def mean_curve(dirs: list[Path], metric: str) -> tuple[list[tuple[int, float, float]], int]:
+    """``[(frames, mean, 95% half-width)]`` of ``metric`` over the runs ``dirs`` at the frames
+    every one of them logged it, and the number of runs."""
+    runs = [{r["frames"]: r[metric] for r in _rows(d) if metric in r} for d in dirs]
+    frames = sorted(set.intersection(*(set(r) for r in runs)))
+    if not frames:
+        raise ValueError(f"the runs {[str(d) for d in dirs]} logged no {metric} at common frames")
+    return [(f, *mean_ci([r[f] for r in runs])) for f in frames], len(runs)
+
+
+def curves(groups: dict[str, Path], out: Path, metric: str = "eval/cost",
+           title: str | None = None) -> Path:  # fmt: skip
+    """``metric`` against frames, one line per label: the mean over the label's runs at the
+    frames all of them logged, shaded by the 95% interval of the mean (Student's t); the
+    heuristics of every run's ``baselines.json`` averaged over the runs, dashed."""
+    fig, ax = plt.subplots(figsize=(7, 4))
+    heuristics: dict[str, list[float]] = {}
+    name = metric.split("/", 1)[-1]
+    for i, (label, path) in enumerate(groups.items()):
+        points, n = mean_curve(run_dirs(path), metric)
+        frames, mean, half = zip(*points, strict=True)
+        ax.plot(frames, mean, color=f"C{i}", lw=2, label=f"{label} (n={n})")
+        ax.fill_between(frames, [m - h for m, h in zip(mean, half, strict=True)],
+                        [m + h for m, h in zip(mean, half, strict=True)], color=f"C{i}",
+                        alpha=0.2)  # fmt: skip
+        for d in run_dirs(path):
+            if (d / "baselines.json").exists():
+                for h, m in json.loads((d / "baselines.json").read_text()).items():
+                    if name in m:
+                        heuristics.setdefault(h, []).append(m[name]["mean"])
+    for j, (label, values) in enumerate(heuristics.items()):
+        ax.axhline(sum(values) / len(values), ls="--", color=f"C{len(groups) + j}", label=label)
+    ax.set_xlabel("collected frames")
+    ax.set_ylabel(name)
+    ax.set_title(title or f"{name} against frames")
+    ax.legend(fontsize=8)
     return save_figure(fig, ax, out)
 
 
@@ -104,7 +159,16 @@ def main(argv: list[str] | None = None) -> None:
     lc.add_argument("--title")
     lc.add_argument("--baseline", action="append", default=[], metavar="LABEL=EVAL_JSON",
                     help="a horizontal line from an evaluate run's eval.json")  # fmt: skip
+    cv = sub.add_parser("curves", help="several agents' mean curves over seeds in one figure")
+    cv.add_argument("--run", action="append", required=True, metavar="LABEL=DIR",
+                    help="a run dir or a multirun dir (its job folders are the seeds)")  # fmt: skip
+    cv.add_argument("--out", type=Path, required=True)
+    cv.add_argument("--metric", default="eval/cost")
+    cv.add_argument("--title")
     args = parser.parse_args(argv)
+    if args.what == "curves":
+        _curves_main(parser, args)
+        return
     bad = [item for item in args.baseline if "=" not in item]
     if bad:
         parser.error(f"--baseline {bad[0]!r}: expected LABEL=EVAL_JSON")
@@ -115,6 +179,17 @@ def main(argv: list[str] | None = None) -> None:
     try:
         print(learning_curve(args.run_dir, args.out, args.metric, args.train_metric, args.title,
                              extra))  # fmt: skip
+    except ValueError as err:
+        parser.error(str(err))
+
+
+def _curves_main(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    bad = [item for item in args.run if "=" not in item]
+    if bad:
+        parser.error(f"--run {bad[0]!r}: expected LABEL=DIR")
+    groups = {k: Path(v) for k, v in (item.split("=", 1) for item in args.run)}
+    try:
+        print(curves(groups, args.out, args.metric, args.title))
     except ValueError as err:
         parser.error(str(err))
 

@@ -36,7 +36,8 @@ def composed(*overrides):
         ["agent.actor.schedule_head=linear"], ["agent.actor.schedule_head=per_sensor"],
         ["agent.loss.kl_constraint=per_head"], ["agent.loss.fvp=double_backprop"],
         ["env=gym"], ["env=gym", "env.id=Pendulum-v1"], ["trainer=paper"], ["trainer=default"],
-        ["logger=csv"], ["logger=wandb"],
+        ["logger=csv"], ["logger=wandb"], ["agent=dqn"], ["agent=ddpg"], ["agent=pdqn"],
+        ["agent=mpdqn"], ["agent=dqn", "agent/target=hard"], ["agent=ddpg", "trainer=paper"],
     ],
 )  # fmt: skip
 def test_every_config_option_composes_and_builds(overrides):
@@ -317,3 +318,29 @@ def test_metrics_csv_appends_rows_and_rewrites_for_a_new_column(tmp_path):
         "20,2,2.0",
         "30,3,7.0",
     ]
+
+
+def test_curves_average_the_seeds_of_a_multirun_dir_in_one_figure(tmp_path):
+    from uav_torchrl.plots import main as plots
+    from uav_torchrl.plots import mean_curve, run_dirs
+
+    for seed, costs in enumerate(([1500.0, 1200.0, 1100.0], [1400.0, 1000.0, 900.0])):
+        job = tmp_path / "multi" / f"{seed}_seed={seed}"
+        job.mkdir(parents=True)
+        lines = ["frames,iteration,eval/cost"]
+        lines += [f"{1000 * (i + 1)},{i + 1},{c}" for i, c in enumerate(costs)]
+        if seed == 1:
+            lines.append("4000,4,800.0")  # only one seed got there: left out of the mean
+        (job / "metrics.csv").write_text("\n".join(lines) + "\n")
+        (job / "baselines.json").write_text(json.dumps({"greedy": {"cost": {"mean": 1000.0}}}))
+    dirs = run_dirs(tmp_path / "multi")
+    points, n = mean_curve(dirs, "eval/cost")
+    assert n == 2 and [p[:2] for p in points] == [(1000, 1450.0), (2000, 1100.0), (3000, 1000.0)]
+    assert points[0][2] == pytest.approx(12.706 * 50.0)  # t_{0.975, 1} sd / sqrt(2), sd = 70.7
+    out = tmp_path / "fig3.png"
+    run(tmp_path).run()
+    plots(["curves", "--run", f"seeds={tmp_path / 'multi'}", "--run", f"one={tmp_path / 'run'}",
+           "--out", str(out)])  # fmt: skip
+    assert out.read_bytes()[:4] == b"\x89PNG"
+    with pytest.raises(SystemExit):
+        plots(["curves", "--run", f"none={tmp_path / 'absent'}", "--out", str(out)])
