@@ -38,7 +38,7 @@ hydra:
     template: |
       ${hydra.help.header}
       == Config groups (group=option) ==
-      ${uav_groups:agent,agent/loss,env,trainer,logger}
+      ${uav_groups:agent,agent/loss,agent/target,env,trainer,logger}
 
       == Config (override any value: key=value) ==
       $CONFIG

@@ -1,0 +1,109 @@
+"""The off-policy agents (DQN, DDPG, P-DQN, MP-DQN) on the trainer's one loop: each composes,
+trains ``trainer=smoke`` with its buffer, update schedule and annealed exploration, resumes
+exactly (buffer, targets and noise included) and evaluates from its checkpoint."""
+
+import json
+
+import pytest
+import torch
+from hydra import compose, initialize_config_dir
+
+from tests.conftest import CONF_DIR
+from uav_torchrl.errors import ConfigError
+from uav_torchrl.training.experiment import Experiment
+from uav_torchrl.training.logging import read_rows
+
+NETS = {
+    "dqn": ["agent.q_cells=[32]", "agent.grid.speed_levels=3", "agent.grid.turn_levels=3"],
+    "ddpg": ["agent.actor_cells=[32]", "agent.critic_cells=[32]"],
+    "pdqn": ["agent.parameter_cells=[32]", "agent.q_cells=[32]"],
+    "mpdqn": ["agent.parameter_cells=[32]", "agent.q_cells=[32]"],
+}
+# 4000 frames through a 1500-transition buffer: it wraps, so a resume must restore its cursor
+SMALL = ["trainer=smoke", "env.n_sensors=5", "logger=none", "agent.replay.buffer_size=1500",
+         "agent.exploration.annealing_frames=3000"]  # fmt: skip
+
+
+def composed(*overrides):
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        return compose("config", overrides=list(overrides))
+
+
+def run(tmp_path, agent, *overrides, name="run"):
+    cfg = composed(f"agent={agent}", *SMALL, *NETS[agent], *overrides)
+    return Experiment(cfg, tmp_path / name, name=agent)
+
+
+def rows(path):
+    return [{k: v for k, v in r.items() if not k.startswith("time/")}
+            for r in read_rows(path / "metrics.csv", 10**9)]  # fmt: skip
+
+
+# a hard target update copies after every 400th update: at 400, the first one after the resume
+# at 250 updates (its counter is in the checkpoint)
+HARD = ["agent/target=hard", "agent.target.value_network_update_interval=399"]
+
+
+@pytest.mark.parametrize(
+    ("agent", "extra"), [(a, []) for a in sorted(NETS)] + [("dqn", HARD)], ids=str
+)
+def test_each_agent_trains_the_smoke_budget_and_resumes_exactly(tmp_path, agent, extra):
+    report = run(tmp_path, agent, *extra, name="full").run()
+    full = rows(tmp_path / "full")
+    assert [r["frames"] for r in full] == [1000, 2000, 3000, 4000]
+    # warm-up 1000 frames, then 0.25 updates a frame: floor(0.25 (frames - 1000))
+    assert [r["train/updates"] for r in full] == [0.0, 250.0, 500.0, 750.0]
+    assert "loss/value" in full[1] and "loss/value" not in full[0]
+    assert full[-1]["train/buffer_frames"] == 1500.0
+    noise = "train/sigma" if agent == "ddpg" else "train/epsilon"
+    init, end = (1.0, 0.1) if agent == "ddpg" else (1.0, 0.05)
+    assert full[0][noise] == pytest.approx(init - (init - end) * 1000 / 3000, rel=1e-4)
+    assert full[-1][noise] == pytest.approx(end, rel=1e-4)  # annealed over 3000 frames, then held
+    assert report["policy"] == agent and "cost" in report["metrics"]
+
+    run(tmp_path, agent, *extra, "trainer.total_frames=2000", name="part").run()
+    resumed = composed(f"agent={agent}", *SMALL, *NETS[agent], *extra,
+                       f"resume={tmp_path / 'part'}")  # fmt: skip
+    Experiment(resumed, tmp_path / "ignored", name=agent).run()
+    assert rows(tmp_path / "part") == full
+    a = torch.load(tmp_path / "full" / "checkpoints" / "last.pt", weights_only=True)
+    b = torch.load(tmp_path / "part" / "checkpoints" / "last.pt", weights_only=True)
+    for key, value in a["agent"]["modules"].items():  # targets and exploration state included
+        torch.testing.assert_close(b["agent"]["modules"][key], value, rtol=0, atol=0)
+    assert b["agent"]["buffer"]["writer"] == a["agent"]["buffer"]["writer"]
+    torch.testing.assert_close(b["agent"]["buffer"]["data"], a["agent"]["buffer"]["data"])
+
+
+def test_the_evaluate_entry_point_runs_an_off_policy_checkpoint(tmp_path):
+    from uav_torchrl.evaluate import run as evaluate
+
+    run(tmp_path, "pdqn", "trainer.total_frames=2000").run()
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        cfg = compose("evaluate", overrides=[f"checkpoint={tmp_path / 'run'}", "eval.episodes=3",
+                                             f"eval.output={tmp_path}/ev.json"])  # fmt: skip
+    report = evaluate(cfg, "greedy", tmp_path, [])
+    assert report["policy"] == "pdqn" and report["episodes"] == 3
+    assert json.loads((tmp_path / "ev.json").read_text())["metrics"]["cost"]["n"] == 3
+
+
+@pytest.mark.parametrize(
+    ("override", "field"),
+    [
+        ("agent.replay.batch_size=2000", "agent.replay.batch_size"),
+        ("agent.replay.utd_ratio=0", "agent.replay.utd_ratio"),
+        ("agent.exploration.eps_end=2.0", "agent.exploration.eps_end"),
+        ("agent.gamma=1.5", "agent.gamma"),
+    ],
+)
+def test_bad_off_policy_values_name_their_field(tmp_path, override, field):
+    with pytest.raises(ConfigError, match=rf"^{field}="):
+        run(tmp_path, "dqn", override)
+
+
+def test_hard_target_updates_copy_the_network_every_interval(tmp_path):
+    # TorchRL's HardUpdate copies on the step after `interval` steps: at 250, 500 and 750
+    experiment = run(tmp_path, "dqn", *HARD[:1], "agent.target.value_network_update_interval=249")
+    experiment.run()
+    loss = experiment.agent.loss
+    for key, value in loss.value_network_params.items(True, True):
+        torch.testing.assert_close(loss.target_value_network_params[key], value.data)

@@ -1,0 +1,146 @@
+"""The baselines' action encodings (DQN's grid, DDPG's relaxation, P-DQN's parameters), the
+multi-pass Q-network and the P-DQN loss against a hand computation."""
+
+import math
+
+import pytest
+import torch
+from tensordict import TensorDict
+from torch import nn
+from torchrl.objectives import SoftUpdate
+
+from uav_torchrl.errors import ConfigError
+from uav_torchrl.modules.hybrid import (
+    ActionGrid,
+    ParameterizedDecoder,
+    ParameterizedQNetwork,
+    RelaxedActionDecoder,
+    pair_mask,
+)
+from uav_torchrl.objectives.pdqn import PDQNLoss
+
+
+def test_the_grid_enumerates_every_combination_once_and_grows_linearly_in_n():
+    grid = ActionGrid(max_sensors=3, max_speed=20.0, max_turn=math.pi / 3, speed_levels=3,
+                      turn_levels=2)  # fmt: skip
+    assert grid.n == 3 * 2 * 4 * 2 == 48
+    assert ActionGrid(20, 20.0, 1.0).n == 2 * 5 * 5 * 21 == 1050
+    move, schedule, offload = grid(torch.arange(grid.n))
+    combos = {(m[0].item(), m[1].item(), b.item(), q.item())
+              for m, b, q in zip(move, schedule, offload, strict=True)}  # fmt: skip
+    assert len(combos) == 48
+    assert {c[0] for c in combos} == {0.0, 10.0, 20.0}
+    assert {round(c[1], 6) for c in combos} == {round(-math.pi / 3, 6), round(math.pi / 3, 6)}
+    # index ((s R + r)(N + 1) + b) 2 + q
+    move, schedule, offload = grid(torch.tensor(((2 * 2 + 1) * 4 + 3) * 2 + 1))
+    assert move.tolist() == pytest.approx([20.0, math.pi / 3])
+    assert (schedule.item(), offload.item()) == (3, 1)
+
+
+def test_the_grid_mask_removes_exactly_the_padded_schedules():
+    grid = ActionGrid(3, 20.0, 1.0, speed_levels=2, turn_levels=1)
+    mask = grid.mask(torch.tensor([[True, True, False, False]]))
+    _, schedule, _ = grid(torch.arange(grid.n))
+    assert mask.shape == (1, grid.n)
+    assert mask[0].tolist() == (schedule <= 1).tolist()
+    with pytest.raises(ConfigError, match="speed_levels=1 out of range"):
+        ActionGrid(3, 20.0, 1.0, speed_levels=1)
+
+
+def test_relaxed_decoding_scales_the_move_and_takes_the_argmax_of_existing_sensors():
+    decoder = RelaxedActionDecoder(max_sensors=3, max_speed=20.0, max_turn=1.0)
+    assert decoder.size == 2 + 4 + 2
+    relaxed = torch.tensor([[-1.0, 0.5, 0.1, 0.2, 0.3, 0.9, 0.4, -0.4]])
+    move, schedule, offload = decoder(relaxed, torch.tensor([[True, True, True, False]]))
+    assert move.tolist() == [[0.0, 0.5]]
+    assert schedule.item() == 2  # SN 3 scores highest but is padded
+    assert offload.item() == 0
+    move, _, offload = decoder(torch.tensor([[1.0, -1.0, 0, 0, 0, 0, -0.5, 0.5]]),
+                               torch.ones(1, 4, dtype=torch.bool))  # fmt: skip
+    assert move.tolist() == [[20.0, -1.0]] and offload.item() == 1
+
+
+def test_parameterized_decoding_flies_the_chosen_pairs_parameters():
+    decoder = ParameterizedDecoder(max_speed=20.0, max_turn=1.0)
+    params = torch.tensor([[0.0, 0.0, 1.0, 0.5, -1.0, -0.5, 0.2, 0.1]])  # 4 pairs: b 0..1
+    move, schedule, offload = decoder(torch.tensor([2]), params)
+    assert move.tolist() == [[0.0, -0.5]] and (schedule.item(), offload.item()) == (1, 0)
+    assert pair_mask(torch.tensor([True, False])).tolist() == [True, True, False, False]
+
+
+def test_multi_pass_equals_k_zero_masked_passes_and_isolates_each_pairs_parameters():
+    torch.manual_seed(0)
+    for multi_pass in (True, False):
+        q = ParameterizedQNetwork(5, 3, [8, 8], multi_pass=multi_pass).double()
+        obs = torch.randn(2, 5, dtype=torch.double)
+        x = torch.randn(2, 6, dtype=torch.double)
+        if multi_pass:
+            torch.testing.assert_close(q(obs, x), q.naive_multi_pass(obs, x))
+        jac = torch.autograd.functional.jacobian(lambda p, q=q, obs=obs: q(obs[:1], p), x[:1])
+        jac = jac.reshape(3, 3, 2).abs().sum(-1)  # d Q_k / d x_j
+        off_diagonal = jac[~torch.eye(3, dtype=torch.bool)]
+        assert (off_diagonal == 0).all() if multi_pass else (off_diagonal > 0).all()
+
+
+class _LinearQ(nn.Module):
+    """Q(s, x) = W [s, x] + c, with fixed weights for the hand computation."""
+
+    def __init__(self, weight, bias):
+        super().__init__()
+        self.lin = nn.Linear(weight.shape[1], weight.shape[0])
+        with torch.no_grad():
+            self.lin.weight.copy_(weight)
+            self.lin.bias.copy_(bias)
+
+    def forward(self, observation, parameters):
+        return self.lin(torch.cat([observation, parameters], -1))
+
+
+class _LinearX(nn.Module):
+    def __init__(self, weight):
+        super().__init__()
+        self.lin = nn.Linear(weight.shape[1], weight.shape[0], bias=False)
+        with torch.no_grad():
+            self.lin.weight.copy_(weight)
+
+    def forward(self, observation):
+        return self.lin(observation)
+
+
+def test_the_pdqn_loss_matches_a_hand_computation():
+    # 1-d observation, K = 2 pairs (one sensor slot: b in {0}, q in {0, 1}), P = 2
+    wq = torch.tensor([[1.0, 0.5, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 2.0, -1.0]])
+    q_net, x_net = _LinearQ(wq, torch.tensor([0.1, -0.2])), _LinearX(torch.tensor([[1.0]] * 4))
+    loss = PDQNLoss(x_net, q_net, gamma=0.9, loss_function="l2")
+    SoftUpdate(loss, tau=0.5)  # never stepped: the targets are copies of the networks
+    td = TensorDict({
+        "observation": torch.tensor([[2.0]]), "schedule_mask": torch.tensor([[True]]),
+        "pdqn_index": torch.tensor([1]), "pdqn_parameters": torch.tensor([[0.5, 0.0, 1.0, 2.0]]),
+        "next": {"observation": torch.tensor([[1.0]]), "schedule_mask": torch.tensor([[True]]),
+                 "reward": torch.tensor([[-1.0]]), "terminated": torch.tensor([[False]])},
+    }, batch_size=[1])  # fmt: skip
+    out = loss(td)
+    # Q(s, x_b)[1] = 2 * 1 - 1 * 2 - 0.2 = -0.2; next: x'(1) = [1, 1, 1, 1]
+    # Q'(s', x') = [1 + 0.5 + 0.1, 2 - 1 - 0.2] = [1.6, 0.8]; y = -1 + 0.9 * 1.6 = 0.44
+    assert out["loss_value"].item() == pytest.approx((-0.2 - 0.44) ** 2)
+    # x(s) = [2, 2, 2, 2]: Q = [2 + 1 + 0.1, 4 - 2 - 0.2] = [3.1, 1.8]; loss = -(3.1 + 1.8)
+    assert out["loss_actor"].item() == pytest.approx(-4.9)
+    # the actor's loss reaches x only, the value loss Q only
+    out["loss_actor"].backward()
+    assert q_net.lin.weight.grad is None and x_net.lin.weight.grad is not None
+    x_net.zero_grad()
+    loss(td)["loss_value"].backward()
+    assert x_net.lin.weight.grad is None and q_net.lin.weight.grad is not None
+    # terminated transitions do not bootstrap; a padded pair never is the max
+    td["next", "terminated"] = torch.tensor([[True]])
+    assert loss(td)["loss_value"].item() == pytest.approx((-0.2 + 1.0) ** 2)
+
+
+def test_the_pdqn_target_networks_follow_softly():
+    q_net, x_net = _LinearQ(torch.zeros(2, 5), torch.zeros(2)), _LinearX(torch.zeros(4, 1))
+    loss = PDQNLoss(x_net, q_net)
+    updater = SoftUpdate(loss, tau=0.5)
+    with torch.no_grad():
+        q_net.lin.bias.fill_(1.0)
+    updater.step()
+    assert loss.target_q_network_params["lin", "bias"].tolist() == [0.5, 0.5]

@@ -1,0 +1,129 @@
+"""DDPG with the discrete actions relaxed to continuous outputs (paper V-A, Lillicrap et al.
+2016): a deterministic actor writes one vector in ``[-1, 1]`` (move, a score per schedule value,
+a score per offload value) that :class:`~uav_torchrl.modules.hybrid.RelaxedActionDecoder` turns
+into the env's action by argmax; the critic scores (state, relaxed vector). TorchRL's
+``DDPGLoss`` (target actor and critic), ``AdditiveGaussianModule`` exploration annealed over
+frames, a soft or hard target update.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictSequential
+from torch import Tensor, nn
+from torchrl.data import Bounded
+from torchrl.envs import EnvBase
+from torchrl.modules import AdditiveGaussianModule
+from torchrl.objectives import DDPGLoss, ValueEstimators
+
+from uav_torchrl.agents.dqn import exploration_schedule
+from uav_torchrl.agents.offpolicy import OffPolicyAgent
+from uav_torchrl.envs import keys as K
+from uav_torchrl.errors import check_number, config_scope
+from uav_torchrl.modules.hybrid import RelaxedActionDecoder
+from uav_torchrl.modules.networks import TensorModule, make_mlp
+
+RELAXED = "relaxed_action"  # the actor's vector in [-1, 1] (float [*B, 2 + (N_max + 1) + 2])
+
+
+class TanhMLP(nn.Module):
+    """An MLP whose outputs are squashed into ``[-1, 1]``."""
+
+    def __init__(self, net: nn.Module) -> None:
+        super().__init__()
+        self.net = net
+
+    def forward(self, x: Tensor) -> Tensor:
+        return torch.tanh(self.net(x))
+
+
+class StateActionMLP(nn.Module):
+    """``Q(s, a)`` of an MLP on the concatenation."""
+
+    def __init__(self, net: nn.Module) -> None:
+        super().__init__()
+        self.net = net
+
+    def forward(self, observation: Tensor, action: Tensor) -> Tensor:
+        return self.net(torch.cat([observation, action], -1))
+
+
+class DDPG(OffPolicyAgent):
+    """The DDPG baseline (``agent=ddpg``).
+
+    Args:
+        env: the UAV env (its config sizes the relaxed vector).
+        actor_cells, critic_cells, activation: the networks' hidden widths and activation.
+        exploration: Gaussian noise on the relaxed vector, its scale annealed linearly from
+            ``eps_init`` to ``eps_end`` over ``annealing_frames`` (the vector is clipped to
+            ``[-1, 1]`` after the noise).
+        gamma: discount. actor_lr, critic_lr, max_grad_norm: Adam and gradient clipping.
+        replay: :meth:`OffPolicyAgent._setup_replay`'s options.
+        target: builds the target-network updater from the loss (``agent/target``).
+        device: where the networks and the buffer live.
+    """
+
+    buffer_keys = (RELAXED,)
+
+    def __init__(
+        self, env: EnvBase, *, actor_cells: list[int], critic_cells: list[int],
+        activation: str = "relu", exploration: dict, gamma: float = 0.99,
+        actor_lr: float = 1e-4, critic_lr: float = 1e-3, max_grad_norm: float = 10.0,
+        replay: dict, target: Callable[..., object], device: str | torch.device = "cpu",
+    ) -> None:  # fmt: skip
+        super().__init__()
+        check_number("gamma", gamma, 0.0, 1.0)
+        for name, lr in (("actor_lr", actor_lr), ("critic_lr", critic_lr)):
+            check_number(name, lr, 0.0, low_open=True, high_open=True)
+        check_number("max_grad_norm", max_grad_norm, 0.0, low_open=True, high_open=True)
+        cfg = env.config
+        decoder = RelaxedActionDecoder(cfg.n_max, cfg.max_speed, cfg.max_turn)
+        obs_dim, size = env.observation_spec[K.OBSERVATION].shape[-1], decoder.size
+        with config_scope("actor_cells"):
+            actor_net = TanhMLP(make_mlp(obs_dim, actor_cells, out_features=size,
+                                         activation=activation, device=device))  # fmt: skip
+        with config_scope("critic_cells"):
+            critic_net = StateActionMLP(make_mlp(obs_dim + size, critic_cells, out_features=1,
+                                                 activation=activation, device=device))  # fmt: skip
+        self.actor_network = TensorModule(actor_net, in_keys=[K.OBSERVATION], out_keys=[RELAXED])
+        self.value_network = TensorModule(critic_net, in_keys=[K.OBSERVATION, RELAXED],
+                                          out_keys=["state_action_value"])  # fmt: skip
+        with config_scope("exploration"):
+            s = exploration_schedule(**exploration)
+        self.noise = AdditiveGaussianModule(
+            Bounded(-1.0, 1.0, shape=(size,), device=device), sigma_init=s["eps_init"],
+            sigma_end=s["eps_end"], annealing_num_steps=s["annealing_num_steps"],
+            action_key=RELAXED, safe=True, device=device,
+        )  # fmt: skip
+        self.exploration = (self.noise,)
+        decode = TensorModule(decoder, in_keys=[RELAXED, K.SCHEDULE_MASK],
+                              out_keys=[K.MOVE, K.SCHEDULE, K.OFFLOAD])  # fmt: skip
+        self._policy = TensorDictSequential(self.actor_network, self.noise, decode)
+        self.loss = DDPGLoss(self.actor_network, self.value_network, delay_actor=True,
+                             delay_value=True)  # fmt: skip
+        self.loss.make_value_estimator(ValueEstimators.TD0, gamma=gamma)
+        with config_scope("target"):
+            self.target = target(self.loss)
+        self.actor_opt = torch.optim.Adam(actor_net.parameters(), lr=actor_lr, fused=True)
+        self.critic_opt = torch.optim.Adam(critic_net.parameters(), lr=critic_lr, fused=True)
+        self.max_grad_norm = max_grad_norm
+        with config_scope("replay"):
+            self._setup_replay(**replay, device=device)
+
+    @property
+    def policy(self) -> nn.Module:
+        return self._policy
+
+    def learn(self, sample: TensorDictBase) -> dict[str, Tensor]:
+        out = self.loss(sample)  # the actor's loss holds the critic, the TD target is detached
+        self._optimize(out["loss_value"] + out["loss_actor"])
+        return {k: out[k].detach() for k in ("loss_value", "loss_actor")}
+
+    def exploration_metrics(self) -> dict[str, float]:
+        return {"train/sigma": float(self.noise.sigma)}
+
+    def optimizers(self) -> dict[str, torch.optim.Optimizer]:
+        return {"actor": self.actor_opt, "critic": self.critic_opt}

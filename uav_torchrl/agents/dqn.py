@@ -1,0 +1,113 @@
+"""DQN over the paper's discretised action set (paper V-A, Mnih et al. 2015): speed levels x turn
+levels x schedule x offload as one flat categorical action
+(:class:`~uav_torchrl.modules.hybrid.ActionGrid`), TorchRL's ``QValueModule`` (padded sensors
+masked), ``EGreedyModule`` exploration annealed over frames, ``DQNLoss`` (``double_dqn``
+option) with a TD(0) target and a soft or hard target network.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictSequential
+from torch import Tensor, nn
+from torchrl.data import Categorical
+from torchrl.envs import EnvBase
+from torchrl.modules import EGreedyModule, QValueModule
+from torchrl.objectives import DQNLoss, ValueEstimators
+
+from uav_torchrl.agents.offpolicy import OffPolicyAgent
+from uav_torchrl.envs import keys as K
+from uav_torchrl.errors import check_bool, check_number, config_scope
+from uav_torchrl.modules.hybrid import ActionGrid
+from uav_torchrl.modules.networks import TensorModule, make_mlp
+
+INDEX = "action_index"  # the flat discrete action (int64 [*B])
+ACTION_MASK = "action_mask"  # which flat actions exist (bool [*B, n])
+
+
+def exploration_schedule(*, eps_init: float, eps_end: float, annealing_frames: int) -> dict:
+    """Checked keyword arguments of an annealed TorchRL exploration module."""
+    check_number("eps_init", eps_init, 0.0, 1.0)
+    check_number("eps_end", eps_end, 0.0, eps_init)
+    check_number("annealing_frames", annealing_frames, 1, integer=True)
+    return {"eps_init": eps_init, "eps_end": eps_end, "annealing_num_steps": annealing_frames}
+
+
+class DQN(OffPolicyAgent):
+    """The DQN baseline (``agent=dqn``).
+
+    Args:
+        env: the UAV env (its config sizes the action grid).
+        grid: :class:`~uav_torchrl.modules.hybrid.ActionGrid` options (``speed_levels``,
+            ``turn_levels``).
+        q_cells, activation: the Q-network's hidden widths and activation.
+        exploration: epsilon-greedy ``eps_init``, ``eps_end``, ``annealing_frames``.
+        double_dqn: the double-DQN target (van Hasselt et al. 2016).
+        loss_function: ``l2`` or ``smooth_l1`` (Huber) on the TD error.
+        gamma: discount. lr, max_grad_norm: Adam and gradient clipping.
+        replay: :meth:`OffPolicyAgent._setup_replay`'s options.
+        target: builds the target-network updater from the loss (``agent/target``).
+        device: where the networks and the buffer live.
+    """
+
+    buffer_keys = (INDEX, K.SCHEDULE_MASK, ("next", K.SCHEDULE_MASK))
+
+    def __init__(
+        self, env: EnvBase, *, grid: dict, q_cells: list[int], activation: str = "relu",
+        exploration: dict, double_dqn: bool = True, loss_function: str = "smooth_l1",
+        gamma: float = 0.99, lr: float = 1e-3, max_grad_norm: float = 10.0, replay: dict,
+        target: Callable[..., object], device: str | torch.device = "cpu",
+    ) -> None:  # fmt: skip
+        super().__init__()
+        check_number("gamma", gamma, 0.0, 1.0)
+        check_number("lr", lr, 0.0, low_open=True, high_open=True)
+        check_number("max_grad_norm", max_grad_norm, 0.0, low_open=True, high_open=True)
+        check_bool("double_dqn", double_dqn)
+        cfg = env.config
+        with config_scope("grid"):
+            self.grid = ActionGrid(cfg.n_max, cfg.max_speed, cfg.max_turn, **grid).to(device)
+        obs_dim = env.observation_spec[K.OBSERVATION].shape[-1]
+        with config_scope("q_cells"):
+            q_net = make_mlp(obs_dim, q_cells, out_features=self.grid.n, activation=activation,
+                             device=device)  # fmt: skip
+        self.q_network = TensorDictSequential(
+            TensorModule(self.grid.mask, in_keys=[K.SCHEDULE_MASK], out_keys=[ACTION_MASK]),
+            TensorModule(q_net, in_keys=[K.OBSERVATION], out_keys=["action_value"]),
+            QValueModule(action_space="categorical", action_mask_key=ACTION_MASK,
+                         out_keys=[INDEX, "action_value", "chosen_action_value"]),
+        )  # fmt: skip
+        with config_scope("exploration"):
+            schedule = exploration_schedule(**exploration)
+        self.egreedy = EGreedyModule(Categorical(self.grid.n), **schedule, action_key=INDEX,
+                                     action_mask_key=ACTION_MASK, device=device)  # fmt: skip
+        self.exploration = (self.egreedy,)
+        decode = TensorModule(self.grid, in_keys=[INDEX], out_keys=[K.MOVE, K.SCHEDULE, K.OFFLOAD])
+        self._policy = TensorDictSequential(self.q_network, self.egreedy, decode)
+        self.loss = DQNLoss(self.q_network, loss_function=loss_function, delay_value=True,
+                            double_dqn=double_dqn, action_space="categorical")  # fmt: skip
+        self.loss.set_keys(action=INDEX)
+        self.loss.make_value_estimator(ValueEstimators.TD0, gamma=gamma)
+        with config_scope("target"):
+            self.target = target(self.loss)
+        self.optimizer = torch.optim.Adam(q_net.parameters(), lr=lr, fused=True)
+        self.max_grad_norm = max_grad_norm
+        with config_scope("replay"):
+            self._setup_replay(**replay, device=device)
+
+    @property
+    def policy(self) -> nn.Module:
+        return self._policy
+
+    def learn(self, sample: TensorDictBase) -> dict[str, Tensor]:
+        loss = self.loss(sample)["loss"]
+        self._optimize(loss)
+        return {"loss_value": loss.detach()}
+
+    def exploration_metrics(self) -> dict[str, float]:
+        return {"train/epsilon": float(self.egreedy.eps)}
+
+    def optimizers(self) -> dict[str, torch.optim.Optimizer]:
+        return {"q": self.optimizer}

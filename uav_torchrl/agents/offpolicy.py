@@ -1,0 +1,150 @@
+"""The off-policy half of the trainer's one loop: an agent that owns a replay buffer and its
+update schedule (DQN, DDPG, P-DQN).
+
+Each collected batch goes into a TorchRL ``ReplayBuffer`` (``LazyTensorStorage`` on the agent's
+device, uniform sampling); once ``warmup_frames`` frames are in, the agent makes
+``utd_ratio`` gradient updates per collected frame (counted over the whole run, so a fraction
+carries over to the next batch), each on a sampled minibatch, followed by a target-network
+update. Exploration modules anneal with the collected frames. The checkpoint keeps the modules
+(target networks and exploration state included), the optimizers, the buffer and the counters,
+so a resumed run continues exactly.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torch import Tensor, nn
+from torchrl.data import LazyTensorStorage, ReplayBuffer
+
+from uav_torchrl.agents.base import Agent
+from uav_torchrl.envs import keys as K
+from uav_torchrl.errors import check_number
+
+# What every transition carries besides the agent's own keys.
+TRANSITION_KEYS = [
+    K.OBSERVATION, ("next", K.OBSERVATION), ("next", K.REWARD), ("next", K.DONE),
+    ("next", K.TERMINATED),
+]  # fmt: skip
+
+
+class OffPolicyAgent(Agent):
+    """Base class of the replay-buffer agents.
+
+    Subclasses build their networks, call :meth:`_setup_replay` and implement :meth:`learn`
+    (one gradient update on a sampled minibatch, target update included); they list in
+    ``buffer_keys`` what their loss reads besides :data:`TRANSITION_KEYS`, and in
+    ``exploration`` the modules whose ``step(frames)`` anneals their noise.
+
+    Args of :meth:`_setup_replay`:
+        buffer_size: transitions the buffer holds (the oldest are overwritten).
+        batch_size: transitions per gradient update.
+        warmup_frames: collected frames before the first update.
+        utd_ratio: gradient updates per collected frame (0.25: one update every 4 frames).
+        reward_scale: the rewards are stored multiplied by it (the UAV task's rewards are
+            about -10 a slot; Q-values of about -10 / (1 - gamma) slow the fit).
+    """
+
+    buffer_keys: tuple = ()
+    exploration: tuple[nn.Module, ...] = ()
+
+    def _setup_replay(self, *, buffer_size: int, batch_size: int, warmup_frames: int,
+                      utd_ratio: float, reward_scale: float,
+                      device: str | torch.device) -> None:  # fmt: skip
+        check_number("buffer_size", buffer_size, 1, integer=True)
+        check_number("batch_size", batch_size, 1, buffer_size, integer=True)
+        check_number("warmup_frames", warmup_frames, batch_size, integer=True)
+        check_number("utd_ratio", utd_ratio, 0.0, low_open=True, high_open=True)
+        check_number("reward_scale", reward_scale, 0.0, low_open=True, high_open=True)
+        self.buffer = ReplayBuffer(
+            storage=LazyTensorStorage(buffer_size, device=device), batch_size=batch_size
+        )
+        self.warmup_frames, self.utd_ratio, self.reward_scale = (
+            warmup_frames,
+            utd_ratio,
+            reward_scale,
+        )
+        # counters as buffers: they travel with the modules' state in the checkpoint
+        self.register_buffer("frames_seen", torch.zeros((), dtype=torch.long))
+        self.register_buffer("updates_done", torch.zeros((), dtype=torch.long))
+
+    def learn(self, sample: TensorDictBase) -> dict[str, Tensor]:
+        """One gradient update on ``sample`` ``[batch_size]``; returns detached scalar losses
+        (``loss_*`` keys become ``loss/*`` metrics)."""
+        raise NotImplementedError
+
+    def _optimize(self, loss: Tensor) -> None:
+        """One step of every optimizer on ``loss`` (gradients clipped per optimizer to
+        ``max_grad_norm``), then the target update. The agents' losses are sums of terms that
+        each reach one network only (TorchRL's actor losses hold the critic's weights fixed)."""
+        optimizers = list(self.optimizers().values())
+        for opt in optimizers:
+            opt.zero_grad(set_to_none=True)
+        loss.backward()
+        for opt in optimizers:
+            torch.nn.utils.clip_grad_norm_(opt.param_groups[0]["params"], self.max_grad_norm)
+            opt.step()
+        self.target.step()
+
+    def exploration_metrics(self) -> dict[str, float]:
+        """The exploration noise now (``train/epsilon``, ``train/sigma``)."""
+        return {}
+
+    def update(self, batch: TensorDictBase) -> dict[str, float]:
+        """Stores the batch, anneals the exploration and makes the updates now due."""
+        data = batch.reshape(-1).select(*TRANSITION_KEYS, *self.buffer_keys).detach()
+        data.set(("next", K.REWARD), data.get(("next", K.REWARD)) * self.reward_scale)
+        self.buffer.extend(data)
+        frames = data.numel()
+        self.frames_seen += frames
+        for module in self.exploration:
+            module.step(frames)
+        learning = int(self.frames_seen) - self.warmup_frames
+        due = int(self.utd_ratio * learning) if learning >= 0 else 0
+        losses = [self.learn(self.buffer.sample()) for _ in range(due - int(self.updates_done))]
+        self.updates_done.fill_(max(due, int(self.updates_done)))
+        metrics = {
+            "train/buffer_frames": float(len(self.buffer)),
+            "train/updates": float(self.updates_done),
+            **self.exploration_metrics(),
+        }
+        if losses:
+            means = {k: torch.stack([lo[k] for lo in losses]).mean() for k in losses[0]}
+            metrics.update({f"loss/{k.removeprefix('loss_')}": float(v) for k, v in means.items()})
+        return metrics
+
+    @property
+    def actor(self) -> nn.Module:
+        """The acting policy (``uav_torchrl.evaluate`` runs it; exploration is off under
+        ``ExplorationType.DETERMINISTIC``)."""
+        return self.policy
+
+    def optimizers(self) -> dict[str, torch.optim.Optimizer]:
+        raise NotImplementedError
+
+    def checkpoint_state(self) -> dict[str, Any]:
+        """Modules, optimizers, the target updater and the buffer's filled rows with its write
+        cursor (the storage's ``state_dict`` would hold all ``buffer_size`` rows, filled or
+        not)."""
+        return {
+            "modules": self.state_dict(),
+            "optimizers": {k: o.state_dict() for k, o in self.optimizers().items()},
+            "target": self.target.state_dict(),  # a hard update's counter
+            "buffer": {
+                "data": self.buffer[: len(self.buffer)].to_dict(),
+                "writer": self.buffer.writer.state_dict(),
+            },
+        }
+
+    def load_checkpoint_state(self, state: dict[str, Any]) -> None:
+        self.load_state_dict(state["modules"])
+        for name, optimizer in self.optimizers().items():
+            optimizer.load_state_dict(state["optimizers"][name])
+        self.target.load_state_dict(state["target"])
+        data = TensorDict.from_dict(state["buffer"]["data"], auto_batch_size=True, batch_dims=1)
+        self.buffer.empty()
+        if data.numel():  # rows in storage order, then the cursor where the next write goes
+            self.buffer.extend(data)
+        self.buffer.writer.load_state_dict(state["buffer"]["writer"])

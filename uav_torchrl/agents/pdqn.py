@@ -1,0 +1,130 @@
+"""P-DQN (paper V-A, Xiong et al. 2018) and MP-DQN (Bester et al. 2019) on the UAV task.
+
+The discrete actions are the ``K = 2 (N_max + 1)`` (schedule, offload) pairs; each has two
+continuous parameters, its move (speed, turn). The parameter network gives all ``2 K``
+parameters, the Q-network scores the ``K`` pairs given them, the policy takes the best existing
+pair and flies its move. Exploration: Gaussian noise on the parameters and epsilon-greedy on the
+pair (TorchRL's ``AdditiveGaussianModule`` and ``EGreedyModule``, annealed over frames); the
+loss is :class:`~uav_torchrl.objectives.pdqn.PDQNLoss`. ``multi_pass=true`` (``agent=mpdqn``)
+scores each pair in its own pass, seeing only its own parameters.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictSequential
+from torch import Tensor, nn
+from torchrl.data import Bounded, Categorical
+from torchrl.envs import EnvBase
+from torchrl.modules import AdditiveGaussianModule, EGreedyModule, QValueModule
+
+from uav_torchrl.agents.dqn import exploration_schedule
+from uav_torchrl.agents.offpolicy import OffPolicyAgent
+from uav_torchrl.envs import keys as K
+from uav_torchrl.errors import check_bool, check_number, config_scope
+from uav_torchrl.modules.hybrid import (
+    ParameterizedDecoder,
+    ParameterizedQNetwork,
+    ParameterNetwork,
+    pair_mask,
+)
+from uav_torchrl.modules.networks import TensorModule
+from uav_torchrl.objectives.pdqn import PDQNLoss
+
+INDEX = "pdqn_index"  # the pair 2 b + q taken (int64 [*B])
+PARAMETERS = "pdqn_parameters"  # every pair's (speed, turn) in [-1, 1] (float [*B, 2 K])
+PAIR_MASK = "pair_mask"  # which pairs exist (bool [*B, K])
+
+
+class PDQN(OffPolicyAgent):
+    """The P-DQN baseline (``agent=pdqn``; ``agent=mpdqn`` sets ``multi_pass``).
+
+    Args:
+        env: the UAV env (its config sizes the pairs).
+        parameter_cells, q_cells, activation: the networks' hidden widths and activation.
+        multi_pass: MP-DQN's Q-network (one pass per pair).
+        exploration: epsilon-greedy over the pairs (``eps_init``, ``eps_end``,
+            ``annealing_frames``).
+        parameter_noise: Gaussian noise on the parameters, the same three keys (its scale).
+        gamma, loss_function: :class:`~uav_torchrl.objectives.pdqn.PDQNLoss`'s options.
+        q_lr, parameter_lr, max_grad_norm: Adam and gradient clipping.
+        replay: :meth:`OffPolicyAgent._setup_replay`'s options.
+        target: builds the target-network updater from the loss (``agent/target``).
+        device: where the networks and the buffer live.
+    """
+
+    buffer_keys = (INDEX, PARAMETERS, K.SCHEDULE_MASK, ("next", K.SCHEDULE_MASK))
+
+    def __init__(
+        self, env: EnvBase, *, parameter_cells: list[int], q_cells: list[int],
+        activation: str = "relu", multi_pass: bool = False, exploration: dict,
+        parameter_noise: dict, gamma: float = 0.99, loss_function: str = "smooth_l1",
+        q_lr: float = 1e-3, parameter_lr: float = 1e-4, max_grad_norm: float = 10.0,
+        replay: dict, target: Callable[..., object], device: str | torch.device = "cpu",
+    ) -> None:  # fmt: skip
+        super().__init__()
+        check_bool("multi_pass", multi_pass)
+        for name, lr in (("q_lr", q_lr), ("parameter_lr", parameter_lr)):
+            check_number(name, lr, 0.0, low_open=True, high_open=True)
+        check_number("max_grad_norm", max_grad_norm, 0.0, low_open=True, high_open=True)
+        cfg = env.config
+        pairs, obs_dim = 2 * (cfg.n_max + 1), env.observation_spec[K.OBSERVATION].shape[-1]
+        with config_scope("parameter_cells"):
+            x_net = ParameterNetwork(obs_dim, pairs, parameter_cells, activation, device=device)
+        with config_scope("q_cells"):
+            q_net = ParameterizedQNetwork(obs_dim, pairs, q_cells, activation,
+                                          multi_pass=multi_pass, device=device)  # fmt: skip
+        with config_scope("exploration"):
+            eps = exploration_schedule(**exploration)
+        with config_scope("parameter_noise"):
+            s = exploration_schedule(**parameter_noise)
+        self.noise = AdditiveGaussianModule(
+            Bounded(-1.0, 1.0, shape=(2 * pairs,), device=device), sigma_init=s["eps_init"],
+            sigma_end=s["eps_end"], annealing_num_steps=s["annealing_num_steps"],
+            action_key=PARAMETERS, safe=True, device=device,
+        )  # fmt: skip
+        self.egreedy = EGreedyModule(Categorical(pairs), **eps, action_key=INDEX,
+                                     action_mask_key=PAIR_MASK, device=device)  # fmt: skip
+        self.exploration = (
+            self.noise,
+            self.egreedy,
+        )
+        self._policy = TensorDictSequential(
+            TensorModule(x_net, in_keys=[K.OBSERVATION], out_keys=[PARAMETERS]),
+            self.noise,
+            TensorModule(pair_mask, in_keys=[K.SCHEDULE_MASK], out_keys=[PAIR_MASK]),
+            TensorModule(q_net, in_keys=[K.OBSERVATION, PARAMETERS], out_keys=["action_value"]),
+            QValueModule(action_space="categorical", action_mask_key=PAIR_MASK,
+                         out_keys=[INDEX, "action_value", "chosen_action_value"]),
+            self.egreedy,
+            TensorModule(ParameterizedDecoder(cfg.max_speed, cfg.max_turn),
+                         in_keys=[INDEX, PARAMETERS], out_keys=[K.MOVE, K.SCHEDULE, K.OFFLOAD]),
+        )  # fmt: skip
+        with config_scope("loss"):
+            self.loss = PDQNLoss(x_net, q_net, gamma=gamma, loss_function=loss_function)
+        self.loss.set_keys(action_index=INDEX, parameters=PARAMETERS)
+        with config_scope("target"):
+            self.target = target(self.loss)
+        self.q_opt = torch.optim.Adam(q_net.parameters(), lr=q_lr, fused=True)
+        self.parameter_opt = torch.optim.Adam(x_net.parameters(), lr=parameter_lr, fused=True)
+        self.max_grad_norm = max_grad_norm
+        with config_scope("replay"):
+            self._setup_replay(**replay, device=device)
+
+    @property
+    def policy(self) -> nn.Module:
+        return self._policy
+
+    def learn(self, sample: TensorDictBase) -> dict[str, Tensor]:
+        out = self.loss(sample)  # loss_value reads the stored parameters, loss_actor holds Q
+        self._optimize(out["loss_value"] + out["loss_actor"])
+        return {k: out[k].detach() for k in ("loss_value", "loss_actor", "q_taken")}
+
+    def exploration_metrics(self) -> dict[str, float]:
+        return {"train/epsilon": float(self.egreedy.eps), "train/sigma": float(self.noise.sigma)}
+
+    def optimizers(self) -> dict[str, torch.optim.Optimizer]:
+        return {"q": self.q_opt, "parameter": self.parameter_opt}

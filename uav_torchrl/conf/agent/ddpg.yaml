@@ -1,0 +1,17 @@
+# DDPG baseline (paper V-A): the discrete actions relaxed to continuous scores, decoded by argmax.
+defaults:
+  - replay: default
+  - target: soft
+_target_: uav_torchrl.agents.ddpg.DDPG
+_convert_: all
+actor_cells: [256, 256]        # hidden widths of the deterministic actor
+critic_cells: [256, 256]       # hidden widths of Q(s, relaxed action)
+activation: relu
+exploration:                   # Gaussian noise on the relaxed vector (in [-1, 1]), its scale annealed over collected frames
+  eps_init: 1.0
+  eps_end: 0.1
+  annealing_frames: 100000
+gamma: 0.99                    # discount
+actor_lr: 1.0e-4               # Adam learning rates
+critic_lr: 1.0e-3
+max_grad_norm: 10.0            # gradient clipping

@@ -1,0 +1,20 @@
+# DQN baseline (paper V-A): the continuous move discretised; one flat categorical over speed x turn x schedule x offload.
+defaults:
+  - replay: default
+  - target: soft
+_target_: uav_torchrl.agents.dqn.DQN
+_convert_: all
+grid:
+  speed_levels: 3              # speeds evenly in [0, max_speed] (0, 10, 20 m/s)
+  turn_levels: 3               # turns evenly in [-max_turn, max_turn] (-60, 0, 60 degrees); 3 x 3 x (N + 1) x 2 = 378 actions at N = 20
+q_cells: [256, 256]            # hidden widths of the Q-network
+activation: relu
+exploration:                   # epsilon-greedy, annealed linearly over collected frames
+  eps_init: 1.0
+  eps_end: 0.05
+  annealing_frames: 100000
+double_dqn: true               # double-DQN target (false: the original max over the target network)
+loss_function: smooth_l1       # smooth_l1 (Huber) | l2
+gamma: 0.99                    # discount
+lr: 1.0e-3                     # Adam learning rate
+max_grad_norm: 10.0            # gradient clipping

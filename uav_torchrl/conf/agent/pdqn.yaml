@@ -1,0 +1,23 @@
+# P-DQN baseline (paper V-A, Xiong et al. 2018): (schedule, offload) pairs, each with its own move parameters.
+defaults:
+  - replay: default
+  - target: soft
+_target_: uav_torchrl.agents.pdqn.PDQN
+_convert_: all
+parameter_cells: [256, 256]    # hidden widths of x(s), the 2 K move parameters (K = 2 (N + 1) pairs)
+q_cells: [256, 256]            # hidden widths of Q(s, x)
+activation: relu
+multi_pass: false              # true: MP-DQN (agent=mpdqn), one pass per pair seeing only its own parameters
+exploration:                   # epsilon-greedy over the pairs, annealed over collected frames
+  eps_init: 1.0
+  eps_end: 0.05
+  annealing_frames: 100000
+parameter_noise:               # Gaussian noise on the parameters (in [-1, 1]), its scale annealed the same way
+  eps_init: 0.5
+  eps_end: 0.05
+  annealing_frames: 100000
+gamma: 0.99                    # discount
+loss_function: smooth_l1       # smooth_l1 (Huber) | l2 on the TD error
+q_lr: 1.0e-3                   # Adam learning rates
+parameter_lr: 1.0e-4
+max_grad_norm: 10.0            # gradient clipping

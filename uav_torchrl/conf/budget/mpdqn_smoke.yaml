@@ -1,0 +1,4 @@
+# @package _global_
+# mpdqn with trainer=smoke: the off-policy smoke budget.
+defaults:
+  - offpolicy_smoke
