@@ -29,7 +29,9 @@ def test_task_change_runs_every_method_on_both_tasks_and_writes_its_report(tmp_p
             assert episodes[0] == 0 and episodes[-1] == 30, (method, episodes)
     assert [e for e, _ in curves["mlcadrl"][0]][:3] == [0, 5, 10]  # two inner steps of K = 5
     table = (out / "task_change.md").read_text()
-    assert "| mlcadrl |" in table and "30 episodes" in table and "| AoI heuristic |" in table
+    assert "| mlcadrl |" in table and "30 episodes" in table
+    assert "| AoI heuristic (paper: full speed) |" in table
+    assert "| AoI heuristic at its best speed |" in table
     greedy, random = summary["heuristics"]["0"]["greedy"], summary["heuristics"]["0"]["random"]
     assert len(greedy) == 2 and all(g < r for g, r in zip(greedy, random, strict=True))
     assert fig.read_bytes()[:4] == b"\x89PNG"

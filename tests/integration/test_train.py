@@ -38,6 +38,8 @@ def composed(*overrides):
         ["env=gym"], ["env=gym", "env.id=Pendulum-v1"], ["trainer=paper"], ["trainer=default"],
         ["logger=csv"], ["logger=wandb"], ["agent=dqn"], ["agent=ddpg"], ["agent=pdqn"],
         ["agent=mpdqn"], ["agent=dqn", "agent/target=hard"], ["agent=ddpg", "trainer=paper"],
+        ["agent=dqn", "agent.schedule_head=linear"], ["agent=pdqn", "agent.schedule_head=linear"],
+        ["agent=ddpg", "agent.schedule_head=linear"],
     ],
 )  # fmt: skip
 def test_every_config_option_composes_and_builds(overrides):

@@ -15,7 +15,9 @@ from uav_torchrl.modules.hybrid import (
     ParameterizedDecoder,
     ParameterizedQNetwork,
     RelaxedActionDecoder,
+    SensorScores,
     pair_mask,
+    schedule_structure,
 )
 from uav_torchrl.objectives.pdqn import PDQNLoss
 
@@ -144,3 +146,22 @@ def test_the_pdqn_target_networks_follow_softly():
         q_net.lin.bias.fill_(1.0)
     updater.step()
     assert loss.target_q_network_params["lin", "bias"].tolist() == [0.5, 0.5]
+
+
+def test_sensor_scores_reach_exactly_the_outputs_that_schedule_their_sensor():
+    class Scorer(nn.Module):
+        def forward(self, observation):
+            return torch.tensor([[10.0, 20.0]]).expand(observation.shape[0], 2)
+
+    grid = ActionGrid(max_sensors=2, max_speed=20.0, max_turn=1.0, speed_levels=2, turn_levels=1)
+    zero = nn.Linear(3, grid.n)
+    nn.init.zeros_(zero.weight), nn.init.zeros_(zero.bias)
+    scored = SensorScores(zero, Scorer(), grid.schedule_of())
+    out = scored(torch.zeros(1, 3))[0]
+    _, schedule, _ = grid(torch.arange(grid.n))
+    assert out.tolist() == [{0: 0.0, 1: 10.0, 2: 20.0}[b] for b in schedule.tolist()]
+    relaxed = RelaxedActionDecoder(2, 20.0, 1.0).schedule_of()
+    assert relaxed.tolist() == [0, 0, 0, 1, 2, 0, 0]  # move, schedules 0..2, offload
+    assert schedule_structure(zero, "linear", grid.schedule_of(), 2) is zero
+    with pytest.raises(ConfigError, match="schedule_head='joint' is unknown"):
+        schedule_structure(zero, "joint", grid.schedule_of(), 2)

@@ -23,7 +23,7 @@ from uav_torchrl.agents.dqn import exploration_schedule
 from uav_torchrl.agents.offpolicy import OffPolicyAgent
 from uav_torchrl.envs import keys as K
 from uav_torchrl.errors import check_number, config_scope
-from uav_torchrl.modules.hybrid import RelaxedActionDecoder
+from uav_torchrl.modules.hybrid import RelaxedActionDecoder, schedule_structure
 from uav_torchrl.modules.networks import TensorModule, make_mlp
 
 RELAXED = "relaxed_action"  # the actor's vector in [-1, 1] (float [*B, 2 + (N_max + 1) + 2])
@@ -57,6 +57,9 @@ class DDPG(OffPolicyAgent):
     Args:
         env: the UAV env (its config sizes the relaxed vector).
         actor_cells, critic_cells, activation: the networks' hidden widths and activation.
+        schedule_head, scorer_cells: ``per_sensor`` adds one shared MLP's score of SN ``b`` to
+            the actor's score of schedule ``b`` (before the tanh); ``linear``: the paper's
+            plain actor (:func:`~uav_torchrl.modules.hybrid.schedule_structure`).
         exploration: Gaussian noise on the relaxed vector, its scale annealed linearly from
             ``eps_init`` to ``eps_end`` over ``annealing_frames`` (the vector is clipped to
             ``[-1, 1]`` after the noise).
@@ -70,7 +73,8 @@ class DDPG(OffPolicyAgent):
 
     def __init__(
         self, env: EnvBase, *, actor_cells: list[int], critic_cells: list[int],
-        activation: str = "relu", exploration: dict, gamma: float = 0.99,
+        activation: str = "relu", schedule_head: str = "linear",
+        scorer_cells: list[int] = (64, 64), exploration: dict, gamma: float = 0.99,
         actor_lr: float = 1e-4, critic_lr: float = 1e-3, max_grad_norm: float = 10.0,
         replay: dict, target: Callable[..., object], device: str | torch.device = "cpu",
     ) -> None:  # fmt: skip
@@ -83,8 +87,10 @@ class DDPG(OffPolicyAgent):
         decoder = RelaxedActionDecoder(cfg.n_max, cfg.max_speed, cfg.max_turn)
         obs_dim, size = env.observation_spec[K.OBSERVATION].shape[-1], decoder.size
         with config_scope("actor_cells"):
-            actor_net = TanhMLP(make_mlp(obs_dim, actor_cells, out_features=size,
-                                         activation=activation, device=device))  # fmt: skip
+            mlp = make_mlp(obs_dim, actor_cells, out_features=size, activation=activation,
+                           device=device)  # fmt: skip
+        actor_net = TanhMLP(schedule_structure(mlp, schedule_head, decoder.schedule_of(),
+                                               cfg.n_max, scorer_cells, device))  # fmt: skip
         with config_scope("critic_cells"):
             critic_net = StateActionMLP(make_mlp(obs_dim + size, critic_cells, out_features=1,
                                                  activation=activation, device=device))  # fmt: skip

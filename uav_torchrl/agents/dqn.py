@@ -21,7 +21,7 @@ from torchrl.objectives import DQNLoss, ValueEstimators
 from uav_torchrl.agents.offpolicy import OffPolicyAgent
 from uav_torchrl.envs import keys as K
 from uav_torchrl.errors import check_bool, check_number, config_scope
-from uav_torchrl.modules.hybrid import ActionGrid
+from uav_torchrl.modules.hybrid import ActionGrid, schedule_structure
 from uav_torchrl.modules.networks import TensorModule, make_mlp
 
 INDEX = "action_index"  # the flat discrete action (int64 [*B])
@@ -44,6 +44,9 @@ class DQN(OffPolicyAgent):
         grid: :class:`~uav_torchrl.modules.hybrid.ActionGrid` options (``speed_levels``,
             ``turn_levels``).
         q_cells, activation: the Q-network's hidden widths and activation.
+        schedule_head, scorer_cells: ``per_sensor`` adds one shared MLP's score of SN ``b`` to
+            every action that schedules ``b`` (CADRL's per-sensor head); ``linear``: the paper's
+            plain Q-network (:func:`~uav_torchrl.modules.hybrid.schedule_structure`).
         exploration: epsilon-greedy ``eps_init``, ``eps_end``, ``annealing_frames``.
         double_dqn: the double-DQN target (van Hasselt et al. 2016).
         loss_function: ``l2`` or ``smooth_l1`` (Huber) on the TD error.
@@ -57,7 +60,7 @@ class DQN(OffPolicyAgent):
 
     def __init__(
         self, env: EnvBase, *, grid: dict, q_cells: list[int], activation: str = "relu",
-        exploration: dict, double_dqn: bool = True, loss_function: str = "smooth_l1",
+        schedule_head: str = "linear", scorer_cells: list[int] = (64, 64), exploration: dict, double_dqn: bool = True, loss_function: str = "smooth_l1",
         gamma: float = 0.99, lr: float = 1e-3, max_grad_norm: float = 10.0, replay: dict,
         target: Callable[..., object], device: str | torch.device = "cpu",
     ) -> None:  # fmt: skip
@@ -73,6 +76,8 @@ class DQN(OffPolicyAgent):
         with config_scope("q_cells"):
             q_net = make_mlp(obs_dim, q_cells, out_features=self.grid.n, activation=activation,
                              device=device)  # fmt: skip
+        q_net = schedule_structure(q_net, schedule_head, self.grid.schedule_of(), cfg.n_max,
+                                   scorer_cells, device)  # fmt: skip
         self.q_network = TensorDictSequential(
             TensorModule(self.grid.mask, in_keys=[K.SCHEDULE_MASK], out_keys=[ACTION_MASK]),
             TensorModule(q_net, in_keys=[K.OBSERVATION], out_keys=["action_value"]),

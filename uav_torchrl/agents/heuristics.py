@@ -142,6 +142,14 @@ SPEED_GRID = (4.0, 6.0, 8.0, 10.0, 12.0, 14.0, 16.0, 18.0, 20.0)
 TUNING_SEED_OFFSET = 7919
 
 
+# The heuristics of :func:`evaluate_baselines` as results tables name them.
+BASELINE_NAMES = {
+    "greedy": "AoI heuristic (paper: full speed)",
+    "greedy_tuned": "AoI heuristic at its best speed",
+    "random": "random",
+}
+
+
 def tune_greedy_speed(env, seed: int, episodes: int,
                       speeds: tuple[float, ...] = SPEED_GRID) -> float:  # fmt: skip
     """The speed of ``speeds`` (capped at the env's ``max_speed``) at which the cruising AoI

@@ -30,6 +30,7 @@ from uav_torchrl.modules.hybrid import (
     ParameterizedQNetwork,
     ParameterNetwork,
     pair_mask,
+    schedule_structure,
 )
 from uav_torchrl.modules.networks import TensorModule
 from uav_torchrl.objectives.pdqn import PDQNLoss
@@ -46,6 +47,9 @@ class PDQN(OffPolicyAgent):
         env: the UAV env (its config sizes the pairs).
         parameter_cells, q_cells, activation: the networks' hidden widths and activation.
         multi_pass: MP-DQN's Q-network (one pass per pair).
+        schedule_head, scorer_cells: ``per_sensor`` adds one shared MLP's score of SN ``b`` to
+            the Q-values of both pairs that schedule ``b``; ``linear``: the paper's plain
+            Q-network (:func:`~uav_torchrl.modules.hybrid.schedule_structure`).
         exploration: epsilon-greedy over the pairs (``eps_init``, ``eps_end``,
             ``annealing_frames``).
         parameter_noise: Gaussian noise on the parameters, the same three keys (its scale).
@@ -60,7 +64,8 @@ class PDQN(OffPolicyAgent):
 
     def __init__(
         self, env: EnvBase, *, parameter_cells: list[int], q_cells: list[int],
-        activation: str = "relu", multi_pass: bool = False, exploration: dict,
+        activation: str = "relu", multi_pass: bool = False, schedule_head: str = "linear",
+        scorer_cells: list[int] = (64, 64), exploration: dict,
         parameter_noise: dict, gamma: float = 0.99, loss_function: str = "smooth_l1",
         q_lr: float = 1e-3, parameter_lr: float = 1e-4, max_grad_norm: float = 10.0,
         replay: dict, target: Callable[..., object], device: str | torch.device = "cpu",
@@ -77,6 +82,8 @@ class PDQN(OffPolicyAgent):
         with config_scope("q_cells"):
             q_net = ParameterizedQNetwork(obs_dim, pairs, q_cells, activation,
                                           multi_pass=multi_pass, device=device)  # fmt: skip
+        q_net = schedule_structure(q_net, schedule_head, torch.arange(pairs) // 2, cfg.n_max,
+                                   scorer_cells, device)  # fmt: skip
         with config_scope("exploration"):
             eps = exploration_schedule(**exploration)
         with config_scope("parameter_noise"):

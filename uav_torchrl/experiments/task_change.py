@@ -31,7 +31,7 @@ from pathlib import Path
 
 from hydra.utils import instantiate
 
-from uav_torchrl.agents.heuristics import evaluate_baselines
+from uav_torchrl.agents.heuristics import BASELINE_NAMES, evaluate_baselines
 from uav_torchrl.envs import default_task
 from uav_torchrl.evaluate import load_agent
 from uav_torchrl.experiments.common import (
@@ -114,8 +114,8 @@ def adapt_meta_policy(meta_run: Path, task: list[str], seed: int,
 
 
 def heuristic_costs(seed: int) -> dict[str, list[float]]:
-    """The AoI heuristic's and random's cost on each task's evaluation episodes (those of the
-    fine-tuning runs): ``{"greedy": [task 0, task 1], "random": [...]}``."""
+    """The heuristics' cost on each task's evaluation episodes (those of the
+    fine-tuning runs): ``{"greedy": [task 0, task 1], "greedy_tuned": [...], ...}``."""
     out: dict[str, list[float]] = {}
     for task in TASKS:
         env = instantiate(train_config(["agent=cadrl", *task]).env, batch_size=[20], device="cpu")
@@ -167,7 +167,7 @@ def table(results: dict[int, dict], episodes: int, budgets: dict[str, str],
             mean, half = mean_ci([cost_at(r[method][1], mark) for r in results.values()])
             cells.append(f"{mean:.1f} ± {half:.1f}")
         lines.append(f"| {method} | {budgets[method]} | " + " | ".join(cells) + " |")
-    for label, name in (("greedy", "AoI heuristic"), ("random", "random")):
+    for label, name in BASELINE_NAMES.items():
         mean, half = mean_ci([h[label][1] for h in heuristics.values()])
         lines.append(f"| {name} | none | " + " | ".join([f"{mean:.1f} ± {half:.1f}"] * len(marks))
                      + " |")  # fmt: skip
@@ -177,7 +177,7 @@ def table(results: dict[int, dict], episodes: int, budgets: dict[str, str],
 def figure(results: dict[int, dict], episodes: int, path: Path,
            heuristics: dict[int, dict[str, list[float]]]) -> None:  # fmt: skip
     """Cost against episodes (both tasks), mean and 95% interval over seeds per method; the AoI
-    heuristic's mean cost on each task dashed."""
+    heuristic's mean cost on each task dashed, at full speed and at its best speed."""
     from uav_torchrl.plots import plt, save_figure  # the Agg backend
 
     fig, ax = plt.subplots(figsize=(8, 4.5))
@@ -191,10 +191,11 @@ def figure(results: dict[int, dict], episodes: int, path: Path,
             ax.plot(x, mean, color=f"C{i}", lw=1.5, label=method if phase == 0 else None)
             ax.fill_between(x, [m - h for m, h in stats], [m + h for m, h in stats],
                             color=f"C{i}", alpha=0.2)  # fmt: skip
-    for phase in (0, 1):
-        mean = mean_ci([h["greedy"][phase] for h in heuristics.values()])[0]
-        ax.hlines(mean, phase * episodes, (phase + 1) * episodes, colors="k", linestyles="--",
-                  lw=1, label="AoI heuristic" if phase == 0 else None)  # fmt: skip
+    for label, style in (("greedy", "--"), ("greedy_tuned", ":")):
+        for phase in (0, 1):
+            mean = mean_ci([h[label][phase] for h in heuristics.values()])[0]
+            ax.hlines(mean, phase * episodes, (phase + 1) * episodes, colors="k", linestyles=style,
+                      lw=1, label=BASELINE_NAMES[label] if phase == 0 else None)  # fmt: skip
     ax.axvline(episodes, color="k", ls=":", lw=1)
     ax.set_xlabel("episodes (16-SN task, then 12-SN task at new positions)")
     ax.set_ylabel("deterministic cost (20 evaluation episodes)")

@@ -17,8 +17,9 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from uav_torchrl.errors import check_number
+from uav_torchrl.errors import check_choice, check_number, check_widths
 from uav_torchrl.modules.networks import make_mlp
+from uav_torchrl.modules.sensors import SensorScorer
 
 
 def pair_mask(schedule_mask: Tensor) -> Tensor:
@@ -32,6 +33,40 @@ def scale_move(unit: Tensor, max_speed: float, max_turn: float) -> Tensor:
     ``u dphi_max``."""
     speed = (unit[..., :1] + 1) * (0.5 * max_speed)
     return torch.cat([speed, unit[..., 1:] * max_turn], -1)
+
+
+class SensorScores(nn.Module):
+    """``net(observation, *rest) [*B, n]`` plus, on every output that belongs to schedule value
+    ``b >= 1``, the score of SN ``b`` from a :class:`~uav_torchrl.modules.SensorScorer` (one MLP
+    shared by the sensors, CADRL's ``schedule_head: per_sensor``); outputs of schedule 0 and
+    outputs that are no schedule choice get nothing added.
+
+    Args:
+        net: the unstructured network (the paper's).
+        scorer: ``observation [*B, obs] -> [*B, N_max]``.
+        schedule_of: ``[n]`` int, the schedule value of each output (0 for none).
+    """
+
+    def __init__(self, net: nn.Module, scorer: nn.Module, schedule_of: Tensor) -> None:
+        super().__init__()
+        self.net, self.scorer = net, scorer
+        self.register_buffer("schedule_of", schedule_of.long(), persistent=False)
+
+    def forward(self, observation: Tensor, *rest: Tensor) -> Tensor:
+        scores = F.pad(self.scorer(observation), (1, 0))  # [*B, N_max + 1], schedule 0 scores 0
+        return self.net(observation, *rest) + scores[..., self.schedule_of]
+
+
+def schedule_structure(net: nn.Module, schedule_head: str, schedule_of: Tensor, n_max: int,
+                       scorer_cells: Sequence[int] = (64, 64),
+                       device: torch.device | str | None = None) -> nn.Module:  # fmt: skip
+    """``net`` as it is (``schedule_head="linear"``, the paper's networks) or with
+    :class:`SensorScores` added (``"per_sensor"``, as CADRL's default actor)."""
+    check_choice("schedule_head", schedule_head, ("per_sensor", "linear"))
+    if schedule_head == "linear":
+        return net
+    scorer = SensorScorer(n_max, check_widths("scorer_cells", scorer_cells)).to(device)
+    return SensorScores(net, scorer, schedule_of.to(device))
 
 
 class ActionGrid(nn.Module):
@@ -66,6 +101,10 @@ class ActionGrid(nn.Module):
         turn = self.turns[move % levels]
         return torch.stack([speed, turn], -1), torch.div(pair, 2, rounding_mode="floor"), pair % 2
 
+    def schedule_of(self) -> Tensor:
+        """``[n]``: the schedule value of each flat index."""
+        return self(torch.arange(self.n, device=self.speeds.device))[1]
+
     def mask(self, schedule_mask: Tensor) -> Tensor:
         """``[*B, N_max + 1]`` → ``[*B, n]``: the indices whose schedule exists."""
         reps = self.n // self.pairs
@@ -85,6 +124,12 @@ class RelaxedActionDecoder(nn.Module):
         super().__init__()
         self.schedules, self.max_speed, self.max_turn = max_sensors + 1, max_speed, max_turn
         self.size = 2 + self.schedules + 2
+
+    def schedule_of(self) -> Tensor:
+        """``[size]``: the schedule value each entry scores (0 for the move and offload ones)."""
+        out = torch.zeros(self.size, dtype=torch.long)
+        out[2 : 2 + self.schedules] = torch.arange(self.schedules)
+        return out
 
     def forward(self, relaxed: Tensor, schedule_mask: Tensor) -> tuple[Tensor, Tensor, Tensor]:
         move = scale_move(relaxed[..., :2], self.max_speed, self.max_turn)

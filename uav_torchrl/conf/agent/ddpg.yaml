@@ -7,6 +7,8 @@ _convert_: all
 actor_cells: [256, 256]        # hidden widths of the deterministic actor
 critic_cells: [256, 256]       # hidden widths of Q(s, relaxed action)
 activation: relu
+schedule_head: per_sensor      # per_sensor (one MLP shared by the SNs adds a score per scheduled SN, as CADRL's default actor) | linear (the paper's plain network)
+scorer_cells: [64, 64]         # hidden widths of the per-sensor scorer
 exploration:                   # Gaussian noise on the relaxed vector (in [-1, 1]), its scale annealed over collected frames
   eps_init: 1.0
   eps_end: 0.1

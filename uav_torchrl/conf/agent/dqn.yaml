@@ -9,6 +9,8 @@ grid:
   turn_levels: 3               # turns evenly in [-max_turn, max_turn] (-60, 0, 60 degrees); 3 x 3 x (N + 1) x 2 = 378 actions at N = 20
 q_cells: [256, 256]            # hidden widths of the Q-network
 activation: relu
+schedule_head: per_sensor      # per_sensor (one MLP shared by the SNs adds a score per scheduled SN, as CADRL's default actor) | linear (the paper's plain network)
+scorer_cells: [64, 64]         # hidden widths of the per-sensor scorer
 exploration:                   # epsilon-greedy, annealed linearly over collected frames
   eps_init: 1.0
   eps_end: 0.05
