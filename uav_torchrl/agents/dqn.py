@@ -60,7 +60,8 @@ class DQN(OffPolicyAgent):
 
     def __init__(
         self, env: EnvBase, *, grid: dict, q_cells: list[int], activation: str = "relu",
-        schedule_head: str = "linear", scorer_cells: list[int] = (64, 64), exploration: dict, double_dqn: bool = True, loss_function: str = "smooth_l1",
+        schedule_head: str = "linear", scorer_cells: list[int] = (64, 64), exploration: dict,
+        double_dqn: bool = True, loss_function: str = "smooth_l1",
         gamma: float = 0.99, lr: float = 1e-3, max_grad_norm: float = 10.0, replay: dict,
         target: Callable[..., object], device: str | torch.device = "cpu",
     ) -> None:  # fmt: skip
