@@ -24,7 +24,8 @@ def cli(tmp_path, module, *args):
 @pytest.mark.parametrize(
     ("module", "own", "other"),
     [("train", ["agent:", "agent/loss:", "trainer:", "logger:", "env:"], "policy:"),
-     ("evaluate", ["policy:", "env:"], "trainer:")],
+     ("evaluate", ["policy:", "env:"], "trainer:"),
+     ("plot_episode", ["policy:", "env:"], "trainer:")],
 )  # fmt: skip
 def test_help_lists_the_entry_points_own_groups_with_an_example(tmp_path, module, own, other):
     out = cli(tmp_path, module, "--help")
@@ -35,7 +36,7 @@ def test_help_lists_the_entry_points_own_groups_with_an_example(tmp_path, module
     for group in own:
         assert group in lines, group
     assert other not in lines
-    assert "  trpo  TRPO (Schulman et al. 2015)" in out.stdout or module == "evaluate"
+    assert ("  trpo  TRPO (Schulman et al. 2015)" in out.stdout) == (module == "train")
 
 
 @pytest.mark.parametrize(

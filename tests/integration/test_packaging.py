@@ -60,6 +60,12 @@ def test_wheel_install_runs_train_evaluate_and_plots_from_another_directory(inst
     assert (tmp_path / "ev.json").exists()
     plot = run(installed, tmp_path, "uav-plots", "learning-curve", "run", "--out", "c.png")
     assert plot.returncode == 0, plot.stderr
+    episode = run(installed, tmp_path, "uav-plot-episode", "checkpoint=run", "env.kernel=torch",
+                  "out=ep.png")  # fmt: skip
+    assert episode.returncode == 0, episode.stderr
+    assert (tmp_path / "ep.png").exists() and (tmp_path / "ep.pdf").exists()
+    meta_test = run(installed, tmp_path, "uav-meta-test", "--help")
+    assert meta_test.returncode == 0 and "meta_test" in meta_test.stdout
     assert run(installed, tmp_path, "uav-train", "--help").stdout.startswith(
         "python -m uav_torchrl.train:"
     )
