@@ -108,12 +108,15 @@ def curves(groups: dict[str, Path], out: Path, metric: str = "eval/cost",
     return save_figure(fig, ax, out)
 
 
-def save_figure(fig, ax, out: Path) -> Path:
-    """Grid, tight layout and a PNG at ``out`` (its folder made); the figure is closed."""
+def save_figure(fig, ax, out: Path, pdf: bool = False) -> Path:
+    """Grid, tight layout and a PNG at ``out`` (its folder made), with ``pdf`` a PDF beside it;
+    the figure is closed."""
     ax.grid(alpha=0.3)
     fig.tight_layout()
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=120)
+    if pdf:
+        fig.savefig(out.with_suffix(".pdf"))
     plt.close(fig)
     return out
 

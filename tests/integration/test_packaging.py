@@ -64,6 +64,8 @@ def test_wheel_install_runs_train_evaluate_and_plots_from_another_directory(inst
                   "out=ep.png")  # fmt: skip
     assert episode.returncode == 0, episode.stderr
     assert (tmp_path / "ep.png").exists() and (tmp_path / "ep.pdf").exists()
+    report = run(installed, tmp_path, "uav-report", "run", "--out", "rep")
+    assert report.returncode == 0 and (tmp_path / "rep" / "report.md").exists(), report.stderr
     meta_test = run(installed, tmp_path, "uav-meta-test", "--help")
     assert meta_test.returncode == 0 and "meta_test" in meta_test.stdout
     assert run(installed, tmp_path, "uav-train", "--help").stdout.startswith(

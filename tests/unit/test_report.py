@@ -1,0 +1,57 @@
+"""The report of train runs: labels from the overrides, seeds grouped, the tidy CSV, the table's
+numbers and the figure, on synthetic run dirs."""
+
+import csv
+import json
+
+import pytest
+
+from uav_torchrl.report import gather, label_of, main
+
+
+def fake_run(root, name, overrides, costs, final, baselines=None):
+    run = root / name
+    (run / ".hydra").mkdir(parents=True)
+    (run / ".hydra" / "overrides.yaml").write_text("".join(f"- {o}\n" for o in overrides))
+    lines = ["frames,iteration,eval/cost"] + [f"{1000 * (i + 1)},{i + 1},{c}"
+                                              for i, c in enumerate(costs)]  # fmt: skip
+    (run / "metrics.csv").write_text("\n".join(lines) + "\n")
+    metrics = {m: {"mean": v, "std": 1.0, "n": 20} for m, v in final.items()}
+    (run / "eval.json").write_text(json.dumps({"policy": "x", "episodes": 20, "metrics": metrics}))
+    if baselines:
+        played = {k: {"cost": {"mean": v, "std": 1.0, "n": 20}} for k, v in baselines.items()}
+        (run / "baselines.json").write_text(json.dumps(played))
+    return run
+
+
+def test_the_report_groups_seeds_by_their_overrides_and_writes_csv_table_and_figure(tmp_path):
+    multi = tmp_path / "multi"
+    for seed, (c, f) in enumerate(((1500.0, 1100.0), (1400.0, 1000.0))):
+        overrides = ["agent=dqn", f"seed={seed}", "logger=csv"]
+        fake_run(multi, f"{seed}_agent=dqn,seed={seed}", overrides, [c, f],
+                 {"cost": f, "avg_aoi": 20.0}, {"greedy": 1200.0 + seed})  # fmt: skip
+    fake_run(multi, "2_agent=pdqn,seed=0", ["agent=pdqn", "seed=0"], [1300.0, 900.0],
+             {"cost": 900.0}, {"greedy": 1200.0})  # fmt: skip
+    assert label_of(multi / "1_agent=dqn,seed=1") == ("agent=dqn", 1)
+    groups = gather([multi])
+    assert {k: len(v) for k, v in groups.items()} == {"agent=dqn": 2, "agent=pdqn": 1}
+
+    main([str(multi), "--out", str(tmp_path / "rep")])
+    with (tmp_path / "rep" / "runs.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    finals = {(r["label"], r["seed"]): r["value"] for r in rows if r["metric"] == "final/cost"}
+    assert finals == {("agent=dqn", "0"): "1100.0", ("agent=dqn", "1"): "1000.0",
+                      ("agent=pdqn", "0"): "900.0"}  # fmt: skip
+    assert any(r["metric"] == "baseline/greedy/cost" for r in rows)
+    table = (tmp_path / "rep" / "report.md").read_text()
+    # dqn: mean 1050, half-width t_{0.975,1} * sd / sqrt 2 = 12.706 * 50
+    assert f"| agent=dqn | 2 | 1050.0 ± {12.706 * 50:.1f} | 20.0 ± 0.0 |  |  | 1200.5 ± " in table
+    assert "| agent=pdqn | 1 | 900.0 |  |  |  | 1200.0 |" in table
+    for suffix in (".png", ".pdf"):
+        assert (tmp_path / "rep" / f"eval_cost{suffix}").stat().st_size > 0
+
+
+def test_a_dir_without_runs_is_a_clear_error(tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        main([str(tmp_path)])
+    assert "neither a run dir nor a multirun dir" in capsys.readouterr().err
