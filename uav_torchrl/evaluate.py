@@ -92,12 +92,19 @@ def run(cfg: DictConfig, policy_name: str, output_dir: Path,
     return report
 
 
+def run_policy_job(run_fn, cfg: DictConfig):
+    """``run_fn(cfg, policy choice, run dir, command-line overrides)`` of the Hydra job now
+    running (the entry points that take ``policy=`` or ``checkpoint=``)."""
+    tune_allocator()
+    hc = HydraConfig.get()
+    return run_fn(cfg, hc.runtime.choices["policy"], Path(hc.runtime.output_dir),
+                  list(hc.overrides.task))  # fmt: skip
+
+
 @hydra.main(config_path="conf", config_name="evaluate", version_base="1.3")
 @entry_point
 def main(cfg: DictConfig) -> None:
-    tune_allocator()
-    hc = HydraConfig.get()
-    run(cfg, hc.runtime.choices["policy"], Path(hc.runtime.output_dir), list(hc.overrides.task))
+    run_policy_job(run, cfg)
 
 
 if __name__ == "__main__":

@@ -14,16 +14,14 @@ from pathlib import Path
 
 import hydra
 import torch
-from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 from tensordict import TensorDictBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from uav_torchrl.cli import entry_point
 from uav_torchrl.envs import keys as K
-from uav_torchrl.evaluate import build_policy
+from uav_torchrl.evaluate import build_policy, run_policy_job
 from uav_torchrl.plots import plt
-from uav_torchrl.utils import tune_allocator
 
 log = logging.getLogger("uav_torchrl.plot_episode")
 
@@ -118,9 +116,7 @@ def run(cfg: DictConfig, policy_name: str, output_dir: Path, env_overrides: list
 @hydra.main(config_path="conf", config_name="plot_episode", version_base="1.3")
 @entry_point
 def main(cfg: DictConfig) -> None:
-    tune_allocator()
-    hc = HydraConfig.get()
-    run(cfg, hc.runtime.choices["policy"], Path(hc.runtime.output_dir), list(hc.overrides.task))
+    run_policy_job(run, cfg)
 
 
 if __name__ == "__main__":

@@ -82,7 +82,6 @@ class DDPG(OffPolicyAgent):
         check_number("gamma", gamma, 0.0, 1.0)
         for name, lr in (("actor_lr", actor_lr), ("critic_lr", critic_lr)):
             check_number(name, lr, 0.0, low_open=True, high_open=True)
-        check_number("max_grad_norm", max_grad_norm, 0.0, low_open=True, high_open=True)
         cfg = env.config
         decoder = RelaxedActionDecoder(cfg.n_max, cfg.max_speed, cfg.max_turn)
         obs_dim, size = env.observation_spec[K.OBSERVATION].shape[-1], decoder.size
@@ -107,21 +106,13 @@ class DDPG(OffPolicyAgent):
         self.exploration = (self.noise,)
         decode = TensorModule(decoder, in_keys=[RELAXED, K.SCHEDULE_MASK],
                               out_keys=[K.MOVE, K.SCHEDULE, K.OFFLOAD])  # fmt: skip
-        self._policy = TensorDictSequential(self.actor_network, self.noise, decode)
+        policy = TensorDictSequential(self.actor_network, self.noise, decode)
         self.loss = DDPGLoss(self.actor_network, self.value_network, delay_actor=True,
                              delay_value=True)  # fmt: skip
         self.loss.make_value_estimator(ValueEstimators.TD0, gamma=gamma)
-        with config_scope("target"):
-            self.target = target(self.loss)
         self.actor_opt = torch.optim.Adam(actor_net.parameters(), lr=actor_lr, fused=True)
         self.critic_opt = torch.optim.Adam(critic_net.parameters(), lr=critic_lr, fused=True)
-        self.max_grad_norm = max_grad_norm
-        with config_scope("replay"):
-            self._setup_replay(**replay, device=device)
-
-    @property
-    def policy(self) -> nn.Module:
-        return self._policy
+        self._setup_learning(policy, target, max_grad_norm, replay, device)
 
     def learn(self, sample: TensorDictBase) -> dict[str, Tensor]:
         out = self.loss(sample)  # the actor's loss holds the critic, the TD target is detached

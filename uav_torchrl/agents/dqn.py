@@ -12,7 +12,7 @@ from collections.abc import Callable
 import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictSequential
-from torch import Tensor, nn
+from torch import Tensor
 from torchrl.data import Categorical
 from torchrl.envs import EnvBase
 from torchrl.modules import EGreedyModule, QValueModule
@@ -68,7 +68,6 @@ class DQN(OffPolicyAgent):
         super().__init__()
         check_number("gamma", gamma, 0.0, 1.0)
         check_number("lr", lr, 0.0, low_open=True, high_open=True)
-        check_number("max_grad_norm", max_grad_norm, 0.0, low_open=True, high_open=True)
         check_bool("double_dqn", double_dqn)
         cfg = env.config
         with config_scope("grid"):
@@ -91,21 +90,13 @@ class DQN(OffPolicyAgent):
                                      action_mask_key=ACTION_MASK, device=device)  # fmt: skip
         self.exploration = (self.egreedy,)
         decode = TensorModule(self.grid, in_keys=[INDEX], out_keys=[K.MOVE, K.SCHEDULE, K.OFFLOAD])
-        self._policy = TensorDictSequential(self.q_network, self.egreedy, decode)
+        policy = TensorDictSequential(self.q_network, self.egreedy, decode)
         self.loss = DQNLoss(self.q_network, loss_function=loss_function, delay_value=True,
                             double_dqn=double_dqn, action_space="categorical")  # fmt: skip
         self.loss.set_keys(action=INDEX)
         self.loss.make_value_estimator(ValueEstimators.TD0, gamma=gamma)
-        with config_scope("target"):
-            self.target = target(self.loss)
         self.optimizer = torch.optim.Adam(q_net.parameters(), lr=lr, fused=True)
-        self.max_grad_norm = max_grad_norm
-        with config_scope("replay"):
-            self._setup_replay(**replay, device=device)
-
-    @property
-    def policy(self) -> nn.Module:
-        return self._policy
+        self._setup_learning(policy, target, max_grad_norm, replay, device)
 
     def learn(self, sample: TensorDictBase) -> dict[str, Tensor]:
         loss = self.loss(sample)["loss"]

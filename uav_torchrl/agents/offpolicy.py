@@ -12,6 +12,7 @@ so a resumed run continues exactly.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import torch
@@ -21,7 +22,7 @@ from torchrl.data import LazyTensorStorage, ReplayBuffer
 
 from uav_torchrl.agents.base import Agent
 from uav_torchrl.envs import keys as K
-from uav_torchrl.errors import check_number
+from uav_torchrl.errors import check_number, config_scope
 
 # What every transition carries besides the agent's own keys.
 TRANSITION_KEYS = [
@@ -33,12 +34,13 @@ TRANSITION_KEYS = [
 class OffPolicyAgent(Agent):
     """Base class of the replay-buffer agents.
 
-    Subclasses build their networks, call :meth:`_setup_replay` and implement :meth:`learn`
+    Subclasses build their networks and ``self.loss``, call :meth:`_setup_learning` and
+    implement :meth:`learn`
     (one gradient update on a sampled minibatch, target update included); they list in
     ``buffer_keys`` what their loss reads besides :data:`TRANSITION_KEYS`, and in
     ``exploration`` the modules whose ``step(frames)`` anneals their noise.
 
-    Args of :meth:`_setup_replay`:
+    Args of :meth:`_setup_replay` (the ``agent.replay`` options):
         buffer_size: transitions the buffer holds (the oldest are overwritten).
         batch_size: transitions per gradient update.
         warmup_frames: collected frames before the first update.
@@ -49,6 +51,21 @@ class OffPolicyAgent(Agent):
 
     buffer_keys: tuple = ()
     exploration: tuple[nn.Module, ...] = ()
+
+    def _setup_learning(self, policy: nn.Module, target: Callable[..., Any], max_grad_norm: float,
+                        replay: dict, device: str | torch.device) -> None:  # fmt: skip
+        """The acting policy, the target updater built from ``self.loss``, the gradient clipping
+        and the replay buffer (``replay``: :meth:`_setup_replay`'s options)."""
+        check_number("max_grad_norm", max_grad_norm, 0.0, low_open=True, high_open=True)
+        self._policy, self.max_grad_norm = policy, max_grad_norm
+        with config_scope("target"):
+            self.target = target(self.loss)
+        with config_scope("replay"):
+            self._setup_replay(**replay, device=device)
+
+    @property
+    def policy(self) -> nn.Module:
+        return self._policy
 
     def _setup_replay(self, *, buffer_size: int, batch_size: int, warmup_frames: int,
                       utd_ratio: float, reward_scale: float,

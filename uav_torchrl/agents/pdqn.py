@@ -16,7 +16,7 @@ from collections.abc import Callable
 import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictSequential
-from torch import Tensor, nn
+from torch import Tensor
 from torchrl.data import Bounded, Categorical
 from torchrl.envs import EnvBase
 from torchrl.modules import AdditiveGaussianModule, EGreedyModule, QValueModule
@@ -74,7 +74,6 @@ class PDQN(OffPolicyAgent):
         check_bool("multi_pass", multi_pass)
         for name, lr in (("q_lr", q_lr), ("parameter_lr", parameter_lr)):
             check_number(name, lr, 0.0, low_open=True, high_open=True)
-        check_number("max_grad_norm", max_grad_norm, 0.0, low_open=True, high_open=True)
         cfg = env.config
         pairs, obs_dim = 2 * (cfg.n_max + 1), env.observation_spec[K.OBSERVATION].shape[-1]
         with config_scope("parameter_cells"):
@@ -99,7 +98,7 @@ class PDQN(OffPolicyAgent):
             self.noise,
             self.egreedy,
         )
-        self._policy = TensorDictSequential(
+        policy = TensorDictSequential(
             TensorModule(x_net, in_keys=[K.OBSERVATION], out_keys=[PARAMETERS]),
             self.noise,
             TensorModule(pair_mask, in_keys=[K.SCHEDULE_MASK], out_keys=[PAIR_MASK]),
@@ -113,17 +112,9 @@ class PDQN(OffPolicyAgent):
         with config_scope("loss"):
             self.loss = PDQNLoss(x_net, q_net, gamma=gamma, loss_function=loss_function)
         self.loss.set_keys(action_index=INDEX, parameters=PARAMETERS)
-        with config_scope("target"):
-            self.target = target(self.loss)
         self.q_opt = torch.optim.Adam(q_net.parameters(), lr=q_lr, fused=True)
         self.parameter_opt = torch.optim.Adam(x_net.parameters(), lr=parameter_lr, fused=True)
-        self.max_grad_norm = max_grad_norm
-        with config_scope("replay"):
-            self._setup_replay(**replay, device=device)
-
-    @property
-    def policy(self) -> nn.Module:
-        return self._policy
+        self._setup_learning(policy, target, max_grad_norm, replay, device)
 
     def learn(self, sample: TensorDictBase) -> dict[str, Tensor]:
         out = self.loss(sample)  # loss_value reads the stored parameters, loss_actor holds Q
