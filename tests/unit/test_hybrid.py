@@ -165,3 +165,24 @@ def test_sensor_scores_reach_exactly_the_outputs_that_schedule_their_sensor():
     assert schedule_structure(zero, "linear", grid.schedule_of(), 2) is zero
     with pytest.raises(ConfigError, match="schedule_head='joint' is unknown"):
         schedule_structure(zero, "joint", grid.schedule_of(), 2)
+
+
+def test_n_step_transitions_sum_rewards_and_end_at_the_episode_end():
+    from torchrl.data.postprocs import MultiStep
+
+    from tests.conftest import make_env
+    from uav_torchrl.agents.heuristics import random_policy
+    from uav_torchrl.agents.offpolicy import n_step_transitions
+
+    env = make_env(2, n_sensors=3, horizon=10)
+    td = env.rollout(20, random_policy(env), break_when_any_done=False)  # two episodes each
+    out = n_step_transitions(MultiStep(0.9, 3), td)
+    steps = out["steps_to_next_obs"][0].flatten().tolist()
+    assert steps[:7] == [3] * 7 and steps[17:] == [3, 2, 1]  # windows stop at the batch's end
+    r = td["next", "reward"][0, :, 0]
+    expected = (r[0] + 0.9 * r[1] + 0.81 * r[2]).item()
+    assert out["next", "reward"][0, 0, 0].item() == pytest.approx(expected)
+    torch.testing.assert_close(out["next", "observation"][0, 0], td["next", "observation"][0, 2])
+    # a window that reaches slot 10 (the first episode's end) is terminal and does not cross it
+    terminated = out["next", "terminated"][0, :10, 0].tolist()
+    assert terminated == [False] * 7 + [True] * 3 and steps[7:10] == [3, 2, 1]

@@ -112,7 +112,7 @@ class DDPG(OffPolicyAgent):
         self.loss.make_value_estimator(ValueEstimators.TD0, gamma=gamma)
         self.actor_opt = torch.optim.Adam(actor_net.parameters(), lr=actor_lr, fused=True)
         self.critic_opt = torch.optim.Adam(critic_net.parameters(), lr=critic_lr, fused=True)
-        self._setup_learning(policy, target, max_grad_norm, replay, device)
+        self._setup_learning(policy, target, max_grad_norm, replay, gamma, device)
 
     def learn(self, sample: TensorDictBase) -> dict[str, Tensor]:
         out = self.loss(sample)  # the actor's loss holds the critic, the TD target is detached

@@ -96,7 +96,7 @@ class DQN(OffPolicyAgent):
         self.loss.set_keys(action=INDEX)
         self.loss.make_value_estimator(ValueEstimators.TD0, gamma=gamma)
         self.optimizer = torch.optim.Adam(q_net.parameters(), lr=lr, fused=True)
-        self._setup_learning(policy, target, max_grad_norm, replay, device)
+        self._setup_learning(policy, target, max_grad_norm, replay, gamma, device)
 
     def learn(self, sample: TensorDictBase) -> dict[str, Tensor]:
         loss = self.loss(sample)["loss"]

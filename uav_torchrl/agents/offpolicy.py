@@ -19,6 +19,7 @@ import torch
 from tensordict import TensorDict, TensorDictBase
 from torch import Tensor, nn
 from torchrl.data import LazyTensorStorage, ReplayBuffer
+from torchrl.data.postprocs import MultiStep
 
 from uav_torchrl.agents.base import Agent
 from uav_torchrl.envs import keys as K
@@ -29,6 +30,22 @@ TRANSITION_KEYS = [
     K.OBSERVATION, ("next", K.OBSERVATION), ("next", K.REWARD), ("next", K.DONE),
     ("next", K.TERMINATED),
 ]  # fmt: skip
+
+
+STEPS = "steps_to_next_obs"  # an n-step transition's look-ahead (int64 [*B])
+
+
+def n_step_transitions(multi_step: MultiStep, batch: TensorDictBase) -> TensorDictBase:
+    """``multi_step(batch)`` for a collected ``[B, T]`` batch, with the done flags of the last
+    step of each look-ahead window: TorchRL's ``MultiStep`` shifts the next observation to the
+    window's end but keeps each step's own flags, so a window that reaches the episode's end
+    would bootstrap from the terminal observation."""
+    out = multi_step(batch)
+    t = torch.arange(batch.shape[-1], device=batch.device).view(1, -1, 1)
+    last = t + out.get(STEPS).reshape(*batch.shape, 1) - 1  # [B, T, 1]
+    for key in (K.DONE, K.TERMINATED):
+        out.set(("next", key), batch.get(("next", key)).gather(1, last))
+    return out
 
 
 class OffPolicyAgent(Agent):
@@ -47,30 +64,38 @@ class OffPolicyAgent(Agent):
         utd_ratio: gradient updates per collected frame (0.25: one update every 4 frames).
         reward_scale: the rewards are stored multiplied by it (the UAV task's rewards are
             about -10 a slot; Q-values of about -10 / (1 - gamma) slow the fit).
+        n_steps: the transitions' look-ahead: the discounted sum of up to ``n_steps`` rewards
+            and the observation after them (within one collected batch and one episode).
     """
 
     buffer_keys: tuple = ()
     exploration: tuple[nn.Module, ...] = ()
 
-    def _setup_learning(self, policy: nn.Module, target: Callable[..., Any], max_grad_norm: float,
-                        replay: dict, device: str | torch.device) -> None:  # fmt: skip
+    def _setup_learning(self, policy: nn.Module, target: Callable[..., Any],
+                        max_grad_norm: float, replay: dict, gamma: float,
+                        device: str | torch.device) -> None:  # fmt: skip
         """The acting policy, the target updater built from ``self.loss``, the gradient clipping
-        and the replay buffer (``replay``: :meth:`_setup_replay`'s options)."""
+        and the replay buffer (``replay``: :meth:`_setup_replay`'s options; ``gamma`` discounts
+        its n-step rewards)."""
         check_number("max_grad_norm", max_grad_norm, 0.0, low_open=True, high_open=True)
         self._policy, self.max_grad_norm = policy, max_grad_norm
         with config_scope("target"):
             self.target = target(self.loss)
         with config_scope("replay"):
-            self._setup_replay(**replay, device=device)
+            self._setup_replay(**replay, gamma=gamma, device=device)
 
     @property
     def policy(self) -> nn.Module:
         return self._policy
 
     def _setup_replay(self, *, buffer_size: int, batch_size: int, warmup_frames: int,
-                      utd_ratio: float, reward_scale: float,
+                      utd_ratio: float, reward_scale: float, n_steps: int = 1, gamma: float,
                       device: str | torch.device) -> None:  # fmt: skip
         check_number("buffer_size", buffer_size, 1, integer=True)
+        check_number("n_steps", n_steps, 1, integer=True)
+        # n-step returns (TorchRL MultiStep): the losses' TD(0) targets discount by
+        # gamma ** steps_to_next_obs
+        self.multi_step = MultiStep(gamma, n_steps) if n_steps > 1 else None
         check_number("batch_size", batch_size, 1, buffer_size, integer=True)
         check_number("warmup_frames", warmup_frames, batch_size, integer=True)
         check_number("utd_ratio", utd_ratio, 0.0, low_open=True, high_open=True)
@@ -111,7 +136,10 @@ class OffPolicyAgent(Agent):
 
     def update(self, batch: TensorDictBase) -> dict[str, float]:
         """Stores the batch, anneals the exploration and makes the updates now due."""
-        data = batch.reshape(-1).select(*TRANSITION_KEYS, *self.buffer_keys).detach()
+        keys = [*TRANSITION_KEYS, *self.buffer_keys]
+        if self.multi_step is not None:
+            batch, keys = n_step_transitions(self.multi_step, batch), [*keys, STEPS]
+        data = batch.reshape(-1).select(*keys).detach()
         data.set(("next", K.REWARD), data.get(("next", K.REWARD)) * self.reward_scale)
         self.buffer.extend(data)
         frames = data.numel()

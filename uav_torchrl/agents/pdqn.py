@@ -114,7 +114,7 @@ class PDQN(OffPolicyAgent):
         self.loss.set_keys(action_index=INDEX, parameters=PARAMETERS)
         self.q_opt = torch.optim.Adam(q_net.parameters(), lr=q_lr, fused=True)
         self.parameter_opt = torch.optim.Adam(x_net.parameters(), lr=parameter_lr, fused=True)
-        self._setup_learning(policy, target, max_grad_norm, replay, device)
+        self._setup_learning(policy, target, max_grad_norm, replay, gamma, device)
 
     def learn(self, sample: TensorDictBase) -> dict[str, Tensor]:
         out = self.loss(sample)  # loss_value reads the stored parameters, loss_actor holds Q

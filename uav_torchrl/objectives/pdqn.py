@@ -5,8 +5,10 @@
 With ``x(s) = (x_1..x_K)`` the parameter network's output and ``Q(s, x)`` ``[K]`` the Q-network's:
 
 - ``loss_value`` = ``mean_b l(Q(s_b, x_b)[k_b], y_b)``, the stored (exploratory) parameters
-  ``x_b`` and action ``k_b``, ``y = r + gamma (1 - terminated) max_{k valid} Q'(s', x'(s'))``
-  with the target networks ``Q'``, ``x'`` (TD(0));
+  ``x_b`` and action ``k_b``, ``y = r + gamma^n (1 - terminated) max_{k valid} Q'(s', x'(s'))``
+  with the target networks ``Q'``, ``x'`` (TD(0) on ``n``-step transitions: ``r`` their
+  discounted reward sum, ``s'`` the observation ``n`` steps later; ``n = 1`` without
+  ``steps_to_next_obs``);
 - ``loss_actor`` = ``-mean_b sum_{k valid} Q(s_b, x(s_b))[k]``, the Q-network's weights held
   fixed (the gradient reaches only ``x``).
 
@@ -53,6 +55,8 @@ class PDQNLoss(LossModule):
             action_index: the pair taken, int64 ``[*B]``.
             parameters: every pair's parameters at collection ``[*B, K P]``.
             reward, terminated: read under ``"next"``, ``[*B, 1]``.
+            steps_to_next_obs: an n-step transition's look-ahead ``[*B, 1]`` (TorchRL
+                ``MultiStep``; absent: one step); the target discounts by ``gamma ** steps``.
         """
 
         observation: NestedKey = "observation"
@@ -61,6 +65,7 @@ class PDQNLoss(LossModule):
         parameters: NestedKey = "pdqn_parameters"
         reward: NestedKey = "reward"
         terminated: NestedKey = "terminated"
+        steps_to_next_obs: NestedKey = "steps_to_next_obs"
 
     default_keys = _AcceptedKeys
     tensor_keys: _AcceptedKeys
@@ -99,7 +104,9 @@ class PDQNLoss(LossModule):
                              self._x(self.target_parameter_network_params, next_obs))  # fmt: skip
             valid = pair_mask(nxt.get(keys.schedule_mask))
             next_value = next_q.masked_fill(~valid, -math.inf).amax(-1, keepdim=True)
-            target = td0_return_estimate(self.gamma, next_value, nxt.get(keys.reward),
+            steps = tensordict.get(keys.steps_to_next_obs, None)  # n-step transitions
+            gamma = self.gamma if steps is None else self.gamma ** steps.view_as(next_value)
+            target = td0_return_estimate(gamma, next_value, nxt.get(keys.reward),
                                          nxt.get(keys.terminated))  # fmt: skip
         q = self._q(self.q_network_params, obs, tensordict.get(keys.parameters))
         taken = q.gather(-1, tensordict.get(keys.action_index)[..., None])
