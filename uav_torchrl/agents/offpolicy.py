@@ -43,7 +43,7 @@ def n_step_transitions(multi_step: MultiStep, batch: TensorDictBase) -> TensorDi
     out = multi_step(batch)
     t = torch.arange(batch.shape[-1], device=batch.device).view(1, -1, 1)
     last = t + out.get(STEPS).reshape(*batch.shape, 1) - 1  # [B, T, 1]
-    for key in (K.DONE, K.TERMINATED):
+    for key in (K.DONE, K.TERMINATED, K.TRUNCATED):
         out.set(("next", key), batch.get(("next", key)).gather(1, last))
     return out
 
