@@ -79,22 +79,23 @@ def mean_curve(dirs: list[Path], metric: str) -> tuple[list[tuple[int, float, fl
     return [(f, *mean_ci([r[f] for r in runs])) for f in frames], len(runs)
 
 
-def curves(groups: dict[str, Path], out: Path, metric: str = "eval/cost",
-           title: str | None = None) -> Path:  # fmt: skip
-    """``metric`` against frames, one line per label: the mean over the label's runs at the
-    frames all of them logged, shaded by the 95% interval of the mean (Student's t); the
-    heuristics of every run's ``baselines.json`` averaged over the runs, dashed."""
+def curves(groups: dict[str, list[Path]], out: Path, metric: str = "eval/cost",
+           title: str | None = None, pdf: bool = False) -> Path:  # fmt: skip
+    """``metric`` against frames, one line per label (its run dirs are the seeds): the mean at
+    the frames all of them logged, shaded by the 95% interval of the mean (Student's t); the
+    heuristics of every run's ``baselines.json`` averaged over the runs, dashed. With ``pdf`` a
+    PDF beside the PNG."""
     fig, ax = plt.subplots(figsize=(7, 4))
     heuristics: dict[str, list[float]] = {}
     name = metric.split("/", 1)[-1]
-    for i, (label, path) in enumerate(groups.items()):
-        points, n = mean_curve(run_dirs(path), metric)
+    for i, (label, runs) in enumerate(groups.items()):
+        points, n = mean_curve(runs, metric)
         frames, mean, half = zip(*points, strict=True)
         ax.plot(frames, mean, color=f"C{i}", lw=2, label=f"{label} (n={n})")
         ax.fill_between(frames, [m - h for m, h in zip(mean, half, strict=True)],
                         [m + h for m, h in zip(mean, half, strict=True)], color=f"C{i}",
                         alpha=0.2)  # fmt: skip
-        for d in run_dirs(path):
+        for d in runs:
             if (d / "baselines.json").exists():
                 for h, m in json.loads((d / "baselines.json").read_text()).items():
                     if name in m:
@@ -105,7 +106,7 @@ def curves(groups: dict[str, Path], out: Path, metric: str = "eval/cost",
     ax.set_ylabel(name)
     ax.set_title(title or f"{name} against frames")
     ax.legend(fontsize=8)
-    return save_figure(fig, ax, out)
+    return save_figure(fig, ax, out, pdf)
 
 
 def save_figure(fig, ax, out: Path, pdf: bool = False) -> Path:
@@ -190,8 +191,8 @@ def _curves_main(parser: argparse.ArgumentParser, args: argparse.Namespace) -> N
     bad = [item for item in args.run if "=" not in item]
     if bad:
         parser.error(f"--run {bad[0]!r}: expected LABEL=DIR")
-    groups = {k: Path(v) for k, v in (item.split("=", 1) for item in args.run)}
     try:
+        groups = {k: run_dirs(Path(v)) for k, v in (item.split("=", 1) for item in args.run)}
         print(curves(groups, args.out, args.metric, args.title))
     except ValueError as err:
         parser.error(str(err))

@@ -24,7 +24,7 @@ from pathlib import Path
 
 from omegaconf import OmegaConf
 
-from uav_torchrl.plots import mean_curve, plt, run_dirs, save_figure
+from uav_torchrl.plots import curves, run_dirs
 from uav_torchrl.training.evaluation import mean_ci
 from uav_torchrl.training.logging import read_rows
 
@@ -118,30 +118,6 @@ def _cell(values: list[float]) -> str:
     return f"{mean:.{digits}f} ± {half:.{digits}f}" if len(values) > 1 else f"{mean:.{digits}f}"
 
 
-def figure(groups: dict[str, list[Path]], metric: str, out: Path) -> Path:
-    """``metric`` against frames per label (mean and 95% interval over its seeds); PNG and PDF."""
-    fig, ax = plt.subplots(figsize=(7, 4))
-    for i, (label, runs) in enumerate(groups.items()):
-        points, n = mean_curve(runs, metric)
-        frames, mean, half = zip(*points, strict=True)
-        ax.plot(frames, mean, color=f"C{i}", lw=2, label=f"{label} (n={n})")
-        ax.fill_between(frames, [m - h for m, h in zip(mean, half, strict=True)],
-                        [m + h for m, h in zip(mean, half, strict=True)], color=f"C{i}",
-                        alpha=0.2)  # fmt: skip
-    name = metric.split("/", 1)[-1]
-    lines: dict[str, list[float]] = {}
-    for runs in groups.values():
-        for run in runs:
-            for h, metrics in _finals(run).items():
-                if h != "final" and name in metrics:
-                    lines.setdefault(h, []).append(metrics[name]["mean"])
-    for j, (h, values) in enumerate(lines.items()):
-        ax.axhline(sum(values) / len(values), ls="--", color=f"C{len(groups) + j}", label=h)
-    ax.set(xlabel="collected frames", ylabel=name, title=f"{name} against frames")
-    ax.legend(fontsize=7)
-    return save_figure(fig, ax, out, pdf=True)
-
-
 def write(dirs: list[Path], out: Path, metric: str = "eval/cost") -> dict[str, Path]:
     """Writes ``runs.csv``, the figure and ``report.md`` under ``out``; returns their paths."""
     groups = gather(dirs)
@@ -154,7 +130,7 @@ def write(dirs: list[Path], out: Path, metric: str = "eval/cost") -> dict[str, P
         writer.writerows(rows)
     md = out / "report.md"
     md.write_text(table(groups) + "\n")
-    fig = figure(groups, metric, out / f"{metric.replace('/', '_')}.png")
+    fig = curves(groups, out / f"{metric.replace('/', '_')}.png", metric, pdf=True)
     return {"csv": out / "runs.csv", "table": md, "figure": fig}
 
 

@@ -14,13 +14,10 @@ import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictSequential
 from torch import Tensor, nn
-from torchrl.data import Bounded
 from torchrl.envs import EnvBase
-from torchrl.modules import AdditiveGaussianModule
 from torchrl.objectives import DDPGLoss, ValueEstimators
 
-from uav_torchrl.agents.dqn import exploration_schedule
-from uav_torchrl.agents.offpolicy import OffPolicyAgent
+from uav_torchrl.agents.offpolicy import OffPolicyAgent, exploration_schedule, gaussian_noise
 from uav_torchrl.envs import keys as K
 from uav_torchrl.errors import check_number, config_scope
 from uav_torchrl.modules.hybrid import RelaxedActionDecoder, schedule_structure
@@ -98,11 +95,7 @@ class DDPG(OffPolicyAgent):
                                           out_keys=["state_action_value"])  # fmt: skip
         with config_scope("exploration"):
             s = exploration_schedule(**exploration)
-        self.noise = AdditiveGaussianModule(
-            Bounded(-1.0, 1.0, shape=(size,), device=device), sigma_init=s["eps_init"],
-            sigma_end=s["eps_end"], annealing_num_steps=s["annealing_num_steps"],
-            action_key=RELAXED, safe=True, device=device,
-        )  # fmt: skip
+        self.noise = gaussian_noise(size, RELAXED, s, device)
         self.exploration = (self.noise,)
         decode = TensorModule(decoder, in_keys=[RELAXED, K.SCHEDULE_MASK],
                               out_keys=[K.MOVE, K.SCHEDULE, K.OFFLOAD])  # fmt: skip

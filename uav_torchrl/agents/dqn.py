@@ -18,7 +18,7 @@ from torchrl.envs import EnvBase
 from torchrl.modules import EGreedyModule, QValueModule
 from torchrl.objectives import DQNLoss, ValueEstimators
 
-from uav_torchrl.agents.offpolicy import OffPolicyAgent
+from uav_torchrl.agents.offpolicy import OffPolicyAgent, exploration_schedule
 from uav_torchrl.envs import keys as K
 from uav_torchrl.errors import check_bool, check_number, config_scope
 from uav_torchrl.modules.hybrid import ActionGrid, schedule_structure
@@ -26,14 +26,6 @@ from uav_torchrl.modules.networks import TensorModule, make_mlp
 
 INDEX = "action_index"  # the flat discrete action (int64 [*B])
 ACTION_MASK = "action_mask"  # which flat actions exist (bool [*B, n])
-
-
-def exploration_schedule(*, eps_init: float, eps_end: float, annealing_frames: int) -> dict:
-    """Checked keyword arguments of an annealed TorchRL exploration module."""
-    check_number("eps_init", eps_init, 0.0, 1.0)
-    check_number("eps_end", eps_end, 0.0, eps_init)
-    check_number("annealing_frames", annealing_frames, 1, integer=True)
-    return {"eps_init": eps_init, "eps_end": eps_end, "annealing_num_steps": annealing_frames}
 
 
 class DQN(OffPolicyAgent):

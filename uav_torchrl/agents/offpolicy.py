@@ -18,8 +18,9 @@ from typing import Any
 import torch
 from tensordict import TensorDict, TensorDictBase
 from torch import Tensor, nn
-from torchrl.data import LazyTensorStorage, ReplayBuffer
+from torchrl.data import Bounded, LazyTensorStorage, ReplayBuffer
 from torchrl.data.postprocs import MultiStep
+from torchrl.modules import AdditiveGaussianModule
 
 from uav_torchrl.agents.base import Agent
 from uav_torchrl.envs import keys as K
@@ -33,6 +34,25 @@ TRANSITION_KEYS = [
 
 
 STEPS = "steps_to_next_obs"  # an n-step transition's look-ahead (int64 [*B])
+
+
+def exploration_schedule(*, eps_init: float, eps_end: float, annealing_frames: int) -> dict:
+    """Checked keyword arguments of an annealed TorchRL exploration module."""
+    check_number("eps_init", eps_init, 0.0, 1.0)
+    check_number("eps_end", eps_end, 0.0, eps_init)
+    check_number("annealing_frames", annealing_frames, 1, integer=True)
+    return {"eps_init": eps_init, "eps_end": eps_end, "annealing_num_steps": annealing_frames}
+
+
+def gaussian_noise(size: int, action_key: str, schedule: dict,
+                   device: str | torch.device) -> AdditiveGaussianModule:  # fmt: skip
+    """TorchRL's additive Gaussian noise on an action in ``[-1, 1]^size`` (clipped back into
+    it), its scale annealed by :func:`exploration_schedule`'s ``schedule``."""
+    return AdditiveGaussianModule(
+        Bounded(-1.0, 1.0, shape=(size,), device=device), sigma_init=schedule["eps_init"],
+        sigma_end=schedule["eps_end"], annealing_num_steps=schedule["annealing_num_steps"],
+        action_key=action_key, safe=True, device=device,
+    )  # fmt: skip
 
 
 def n_step_transitions(multi_step: MultiStep, batch: TensorDictBase) -> TensorDictBase:
@@ -52,8 +72,8 @@ class OffPolicyAgent(Agent):
     """Base class of the replay-buffer agents.
 
     Subclasses build their networks and ``self.loss``, call :meth:`_setup_learning` and
-    implement :meth:`learn`
-    (one gradient update on a sampled minibatch, target update included); they list in
+    implement :meth:`learn` (one gradient update on a sampled minibatch, through
+    :meth:`_optimize`, which also updates the targets) and :meth:`optimizers`; they list in
     ``buffer_keys`` what their loss reads besides :data:`TRANSITION_KEYS`, and in
     ``exploration`` the modules whose ``step(frames)`` anneals their noise.
 
@@ -92,22 +112,19 @@ class OffPolicyAgent(Agent):
                       utd_ratio: float, reward_scale: float, n_steps: int = 1, gamma: float,
                       device: str | torch.device) -> None:  # fmt: skip
         check_number("buffer_size", buffer_size, 1, integer=True)
-        check_number("n_steps", n_steps, 1, integer=True)
-        # n-step returns (TorchRL MultiStep): the losses' TD(0) targets discount by
-        # gamma ** steps_to_next_obs
-        self.multi_step = MultiStep(gamma, n_steps) if n_steps > 1 else None
         check_number("batch_size", batch_size, 1, buffer_size, integer=True)
         check_number("warmup_frames", warmup_frames, batch_size, integer=True)
         check_number("utd_ratio", utd_ratio, 0.0, low_open=True, high_open=True)
         check_number("reward_scale", reward_scale, 0.0, low_open=True, high_open=True)
+        check_number("n_steps", n_steps, 1, integer=True)
         self.buffer = ReplayBuffer(
             storage=LazyTensorStorage(buffer_size, device=device), batch_size=batch_size
         )
-        self.warmup_frames, self.utd_ratio, self.reward_scale = (
-            warmup_frames,
-            utd_ratio,
-            reward_scale,
-        )
+        self.warmup_frames, self.utd_ratio = warmup_frames, utd_ratio
+        self.reward_scale = reward_scale
+        # n-step returns (TorchRL MultiStep): the losses' TD(0) targets discount by
+        # gamma ** steps_to_next_obs
+        self.multi_step = MultiStep(gamma, n_steps) if n_steps > 1 else None
         # counters as buffers: they travel with the modules' state in the checkpoint
         self.register_buffer("frames_seen", torch.zeros((), dtype=torch.long))
         self.register_buffer("updates_done", torch.zeros((), dtype=torch.long))

@@ -17,12 +17,11 @@ import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictSequential
 from torch import Tensor
-from torchrl.data import Bounded, Categorical
+from torchrl.data import Categorical
 from torchrl.envs import EnvBase
-from torchrl.modules import AdditiveGaussianModule, EGreedyModule, QValueModule
+from torchrl.modules import EGreedyModule, QValueModule
 
-from uav_torchrl.agents.dqn import exploration_schedule
-from uav_torchrl.agents.offpolicy import OffPolicyAgent
+from uav_torchrl.agents.offpolicy import OffPolicyAgent, exploration_schedule, gaussian_noise
 from uav_torchrl.envs import keys as K
 from uav_torchrl.errors import check_bool, check_number, config_scope
 from uav_torchrl.modules.hybrid import (
@@ -87,17 +86,10 @@ class PDQN(OffPolicyAgent):
             eps = exploration_schedule(**exploration)
         with config_scope("parameter_noise"):
             s = exploration_schedule(**parameter_noise)
-        self.noise = AdditiveGaussianModule(
-            Bounded(-1.0, 1.0, shape=(2 * pairs,), device=device), sigma_init=s["eps_init"],
-            sigma_end=s["eps_end"], annealing_num_steps=s["annealing_num_steps"],
-            action_key=PARAMETERS, safe=True, device=device,
-        )  # fmt: skip
+        self.noise = gaussian_noise(2 * pairs, PARAMETERS, s, device)
         self.egreedy = EGreedyModule(Categorical(pairs), **eps, action_key=INDEX,
                                      action_mask_key=PAIR_MASK, device=device)  # fmt: skip
-        self.exploration = (
-            self.noise,
-            self.egreedy,
-        )
+        self.exploration = (self.noise, self.egreedy)
         policy = TensorDictSequential(
             TensorModule(x_net, in_keys=[K.OBSERVATION], out_keys=[PARAMETERS]),
             self.noise,
