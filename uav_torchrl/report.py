@@ -1,5 +1,5 @@
 """Gather train runs into one tidy CSV, figures and a markdown table:
-``python -m uav_torchrl.report DIR [DIR ...] [--out REPORT_DIR] [--metric eval/cost]``.
+``python -m uav_torchrl.report DIR [DIR ...] [--out REPORT_DIR] [--metric eval/cost] [--x KEY]``.
 
 Each ``DIR`` is a run dir or a multirun dir whose job folders are run dirs (a ``metrics.csv``
 each). A run's label is its command-line overrides (``.hydra/overrides.yaml``) without the seed
@@ -13,6 +13,11 @@ label are its seeds. Writes, under ``--out`` (default: the first ``DIR``'s ``rep
   label, the heuristics dashed;
 - ``report.md``: per label the final cost, AoI, energy and restoring share (mean ± 95% interval
   over seeds, Student's t, and n) and the heuristics' cost on the same episodes.
+
+With ``--x KEY`` (a swept override, e.g. ``env.n_sensors`` for Fig. 4) the figure is instead
+``sweep_<KEY>.png`` / ``.pdf``: the final cost, AoI, energy and training time against the key's
+values, one line per label without the key (mean and 95% interval over seeds), the heuristics
+played on the same episodes dashed; ``report.md`` gets the same numbers as a table.
 """
 
 from __future__ import annotations
@@ -22,20 +27,26 @@ import csv
 import json
 from pathlib import Path
 
+import matplotlib.pyplot as plt
 from omegaconf import OmegaConf
 
-from uav_torchrl.plots import curves, run_dirs
+from uav_torchrl.plots import curves, run_dirs, save_figure
 from uav_torchrl.training.evaluation import mean_ci
 from uav_torchrl.training.logging import read_rows
 
-# Overrides that do not change what a run learns: left out of its label.
-IGNORED = ("seed", "logger", "trainer.progress", "device", "compare_baselines")
+# Overrides left out of a run's label: those that do not change what it learns, and the study
+# and budget that its folder already names (outputs/experiments/<study>/<budget>).
+IGNORED = ("seed", "logger", "trainer.progress", "device", "compare_baselines", "experiment",
+           "budget")  # fmt: skip
 FINAL = ("cost", "avg_aoi", "avg_energy", "restoring_frac")
+SWEPT = ("cost", "avg_aoi", "avg_energy", "seconds")  # the panels of a sweep figure
+UNITS = {"avg_aoi": "avg AoI (slots)", "avg_energy": "avg energy (J/slot)",
+         "seconds": "training time (s)"}  # fmt: skip
 
 
-def label_of(run: Path) -> tuple[str, int]:
-    """``(label, seed)`` of a run dir from its ``.hydra/overrides.yaml`` (none: its folder
-    name, seed from its config or 0)."""
+def overrides_of(run: Path) -> tuple[list[str], int]:
+    """The overrides of a run dir that make its label (``.hydra/overrides.yaml`` without
+    :data:`IGNORED`), and its seed (from them, else its config, else 0)."""
     path = run / ".hydra" / "overrides.yaml"
     overrides = OmegaConf.to_container(OmegaConf.load(path)) if path.is_file() else []
     kept, seed = [], None
@@ -48,7 +59,15 @@ def label_of(run: Path) -> tuple[str, int]:
     if seed is None:
         config = run / ".hydra" / "config.yaml"
         seed = int(OmegaConf.load(config).get("seed", 0)) if config.is_file() else 0
-    return (",".join(kept) if kept else (run.name if not path.is_file() else "defaults")), seed
+    return kept, seed
+
+
+def label_of(run: Path) -> tuple[str, int]:
+    """``(label, seed)`` of a run dir: its kept overrides (none: ``defaults``, or its folder
+    name when it has no ``.hydra/``)."""
+    kept, seed = overrides_of(run)
+    has_hydra = (run / ".hydra" / "overrides.yaml").is_file()
+    return (",".join(kept) if kept else ("defaults" if has_hydra else run.name)), seed
 
 
 def gather(dirs: list[Path]) -> dict[str, list[Path]]:
@@ -118,8 +137,93 @@ def _cell(values: list[float]) -> str:
     return f"{mean:.{digits}f} ± {half:.{digits}f}" if len(values) > 1 else f"{mean:.{digits}f}"
 
 
-def write(dirs: list[Path], out: Path, metric: str = "eval/cost") -> dict[str, Path]:
-    """Writes ``runs.csv``, the figure and ``report.md`` under ``out``; returns their paths."""
+def sweep(dirs: list[Path], key: str) -> dict[str, dict[float | str, list[dict]]]:
+    """``{label without key: {value of key: [per seed: {"final": ..., <heuristic>: ...,
+    "seconds": ...}]}}`` over the finished runs of ``dirs`` (those with an ``eval.json``);
+    numeric values are floats, others (``agent/loss=ppo``) stay strings."""
+    out: dict[str, dict[float | str, list[dict]]] = {}
+    for d in dirs:
+        for run in run_dirs(d):
+            kept, _ = overrides_of(run)
+            values = [item.partition("=")[2] for item in kept if item.partition("=")[0] == key]
+            finals = _finals(run)
+            if not values or "final" not in finals:
+                continue
+            rest = ",".join(item for item in kept if item.partition("=")[0] != key)
+            rows = read_rows(run / "metrics.csv", 10**12)
+            finals["seconds"] = rows[-1].get("time/elapsed", float("nan")) if rows else 0.0
+            try:
+                value: float | str = float(values[0])
+            except ValueError:
+                value = values[0]
+            out.setdefault(rest or "defaults", {}).setdefault(value, []).append(finals)
+    if not out:
+        raise ValueError(f"no finished run of {[str(d) for d in dirs]} sets {key}=...")
+    return out
+
+
+def _heuristics(points: dict[str, dict]) -> list[str]:
+    """The heuristics played beside the runs of a sweep, in order of first sight."""
+    seen = (h for xs in points.values() for fs in xs.values() for f in fs for h in f)
+    return list(dict.fromkeys(h for h in seen if h not in ("final", "seconds")))
+
+
+def _values(finals: list[dict], source: str, metric: str) -> list[float]:
+    """``metric`` of ``source`` (``final`` or a heuristic) over the seeds that have it; the
+    training time only for the runs themselves."""
+    if metric == "seconds":
+        return [f["seconds"] for f in finals] if source == "final" else []
+    return [f[source][metric]["mean"] for f in finals if metric in f.get(source, {})]
+
+
+def sweep_figure(points: dict[str, dict], key: str, out: Path) -> Path:
+    """One panel per :data:`SWEPT` metric against ``key``: every label's mean and 95% interval
+    over seeds, and the heuristics (on the same episodes, averaged over every label's runs at
+    that value) dashed; PNG and PDF."""
+    merged: dict[float | str, list[dict]] = {}
+    for xs in points.values():
+        for x, fs in xs.items():
+            merged.setdefault(x, []).extend(fs)
+    fig, axes = plt.subplots(1, len(SWEPT), figsize=(4.2 * len(SWEPT), 3.8))
+    for ax, metric in zip(axes, SWEPT, strict=True):
+        for i, (label, xs) in enumerate(points.items()):
+            line = [(x, *mean_ci(v)) for x, fs in sorted(xs.items())
+                    if (v := _values(fs, "final", metric))]  # fmt: skip
+            if line:
+                x, m, h = zip(*line, strict=True)
+                ax.errorbar(x, m, yerr=h, color=f"C{i}", marker="o", capsize=3, label=label)
+        for j, name in enumerate(_heuristics(points)):
+            line = [(x, sum(v) / len(v)) for x, fs in sorted(merged.items())
+                    if (v := _values(fs, name, metric))]  # fmt: skip
+            if line:
+                ax.plot(*zip(*line, strict=True), ls="--", marker=".",
+                        color=f"C{len(points) + j}", label=name)  # fmt: skip
+        ax.set_xlabel(key)
+        ax.set_ylabel(UNITS.get(metric, metric))
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7)
+    return save_figure(fig, axes[-1], out, pdf=True)
+
+
+def sweep_table(points: dict[str, dict], key: str) -> str:
+    """The sweep's numbers: per label and value the final metrics, then the heuristics' cost."""
+    heuristics = _heuristics(points)
+    columns = [*SWEPT, *(f"{h} cost" for h in heuristics)]
+    lines = [f"| label | {key} | n | " + " | ".join(columns) + " |",
+             "|---|---:|---:|" + "---:|" * len(columns)]  # fmt: skip
+    for label, xs in points.items():
+        for x, fs in sorted(xs.items()):
+            cells = [_cell(_values(fs, "final", m)) for m in SWEPT]
+            cells += [_cell(_values(fs, h, "cost")) for h in heuristics]
+            shown = f"{x:g}" if isinstance(x, float) else x
+            lines.append(f"| {label} | {shown} | {len(fs)} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def write(dirs: list[Path], out: Path, metric: str = "eval/cost",
+          x: str | None = None) -> dict[str, Path]:  # fmt: skip
+    """Writes ``runs.csv``, the figure (the learning curves, or with ``x`` the sweep figure)
+    and ``report.md`` under ``out``; returns their paths."""
     groups = gather(dirs)
     out.mkdir(parents=True, exist_ok=True)
     rows = tidy_rows(groups)
@@ -129,8 +233,14 @@ def write(dirs: list[Path], out: Path, metric: str = "eval/cost") -> dict[str, P
         writer.writeheader()
         writer.writerows(rows)
     md = out / "report.md"
-    md.write_text(table(groups) + "\n")
-    fig = curves(groups, out / f"{metric.replace('/', '_')}.png", metric, pdf=True)
+    text = table(groups)
+    if x is None:
+        fig = curves(groups, out / f"{metric.replace('/', '_')}.png", metric, pdf=True)
+    else:
+        points = sweep(dirs, x)
+        fig = sweep_figure(points, x, out / f"sweep_{x.replace('/', '_')}.png")
+        text += f"\n\n## Against {x}\n\n" + sweep_table(points, x)
+    md.write_text(text + "\n")
     return {"csv": out / "runs.csv", "table": md, "figure": fig}
 
 
@@ -142,9 +252,11 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("dirs", nargs="+", type=Path, help="run dirs or multirun dirs")
     parser.add_argument("--out", type=Path, help="where to write (default: DIR/report)")
     parser.add_argument("--metric", default="eval/cost", help="the figure's metric")
+    parser.add_argument("--x", metavar="KEY", help="a swept override (e.g. env.n_sensors): "
+                        "the final metrics against its values")  # fmt: skip
     args = parser.parse_args(argv)
     try:
-        paths = write(args.dirs, args.out or args.dirs[0] / "report", args.metric)
+        paths = write(args.dirs, args.out or args.dirs[0] / "report", args.metric, args.x)
     except ValueError as err:
         parser.error(str(err))
     print(paths["table"].read_text())

@@ -55,3 +55,38 @@ def test_a_dir_without_runs_is_a_clear_error(tmp_path, capsys):
     with pytest.raises(SystemExit):
         main([str(tmp_path)])
     assert "neither a run dir nor a multirun dir" in capsys.readouterr().err
+
+
+def test_a_sweep_report_puts_the_final_metrics_against_the_swept_key(tmp_path):
+    multi = tmp_path / "multi"
+    for n in (12, 8):  # written out of order: the table and figure sort the values
+        for seed in (0, 1):
+            for agent, cost in (("cadrl", 900.0), ("dqn", 1500.0)):
+                overrides = [f"env.n_sensors={n}", f"agent={agent}", f"seed={seed}"]
+                fake_run(multi, f"{agent}_{n}_{seed}", overrides, [cost + 100, cost + n + seed],
+                         {"cost": cost + n + seed, "avg_aoi": 10.0 + n},
+                         {"greedy": 1000.0 + n, "greedy_tuned": 950.0 + n})  # fmt: skip
+    fake_run(multi, "unfinished", ["agent=cadrl", "env.n_sensors=16"], [1.0], {})
+    (multi / "unfinished" / "eval.json").unlink()
+    main([str(multi), "--x", "env.n_sensors", "--out", str(tmp_path / "rep")])
+    text = (tmp_path / "rep" / "report.md").read_text()
+    rows = [
+        r for r in text.split("## Against env.n_sensors")[1].splitlines() if r.startswith("| a")
+    ]
+    cells = [[c.strip() for c in r.strip("|").split("|")] for r in rows]
+    assert [(c[0], c[1], c[2]) for c in cells] == [
+        ("agent=cadrl", "8", "2"), ("agent=cadrl", "12", "2"),
+        ("agent=dqn", "8", "2"), ("agent=dqn", "12", "2"),
+    ]  # fmt: skip
+    assert cells[0][3].startswith("908.5 ± ")  # the mean over seeds 908, 909
+    assert cells[0][4] == "18.0 ± 0.0"  # avg AoI
+    assert cells[1][-2:] == ["1012.0 ± 0.0", "962.0 ± 0.0"]  # the heuristics at N = 12
+    for suffix in ("png", "pdf"):
+        assert (tmp_path / "rep" / f"sweep_env.n_sensors.{suffix}").stat().st_size > 1000
+
+
+def test_a_sweep_over_a_key_no_run_sets_names_the_key(tmp_path, capsys):
+    fake_run(tmp_path / "multi", "a", ["agent=dqn", "seed=0"], [1.0], {"cost": 1.0})
+    with pytest.raises(SystemExit):
+        main([str(tmp_path / "multi"), "--x", "env.sample_rate"])
+    assert "sets env.sample_rate=" in capsys.readouterr().err
