@@ -8,6 +8,7 @@ arguments. ``resume=RUN_DIR`` continues the run kept in that dir from ``checkpoi
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import signal
@@ -21,8 +22,8 @@ from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 from tensordict import TensorDict, TensorDictBase
 from torch import Tensor
-from torchrl.collectors import Collector
-from torchrl.envs import RewardSum, TransformedEnv
+from torchrl.collectors import Collector, MultiSyncCollector
+from torchrl.envs import EnvBase, RewardSum, TransformedEnv
 from tqdm import tqdm
 
 from uav_torchrl.envs import UAVDataCollectionEnv
@@ -31,6 +32,7 @@ from uav_torchrl.errors import (
     ConfigError,
     TrainingDivergedError,
     check_bool,
+    check_choice,
     check_number,
     config_scope,
 )
@@ -49,6 +51,16 @@ from uav_torchrl.training.resume import ABSENT, RESUMABLE, checkpoint_path
 EPISODE_REWARD = "episode_reward"
 # Diagnostics that are NaN by definition in some batches (a constant critic target).
 MAY_BE_NAN = {"loss/explained_variance"}
+# trainer.collector: one in-process collector, or TorchRL's multi-process synchronous one
+COLLECTORS = ("single", "multi_sync")
+WORKER_SEED_STRIDE = 1_000_003  # worker w's envs are seeded seed + (w + 1) * this
+
+
+def collection_env(env_cfg: DictConfig, num_envs: int, seed: int, device: str) -> EnvBase:
+    """A batched env of ``env_cfg`` with the running episode return (``episode_reward``), as
+    every collector steps it; a module-level function, so a worker process can build it."""
+    env = instantiate(env_cfg, batch_size=[num_envs], seed=seed, device=device)
+    return TransformedEnv(env, RewardSum(in_keys=[K.REWARD], out_keys=[EPISODE_REWARD]))
 
 
 def fresh_networks(agent_cfg: DictConfig, checkpoint: dict | None) -> dict[str, Any]:
@@ -123,6 +135,16 @@ class Experiment:
             )  # fmt: skip
         for name in ("stagger", "compile_policy", "progress", "eval_at_start"):
             check_bool(f"trainer.{name}", t.get(name, False))
+        check_choice("trainer.collector", t.get("collector", "single"), COLLECTORS)
+        if t.get("collector", "single") != "single":
+            check_number("trainer.workers", t.workers, 2, integer=True)
+            if t.num_envs % t.workers:
+                raise ConfigError("trainer.workers", t.workers,
+                                  f"a divisor of trainer.num_envs={t.num_envs} (each worker "
+                                  "steps as many envs)")  # fmt: skip
+            if t.get("stagger", False):
+                raise ConfigError("trainer.stagger", True, f"false with trainer.collector="
+                                  f"{t.collector} (its workers reset their envs)")  # fmt: skip
         if not self.cfg.get("resume"):
             return None
         checkpoint = load_checkpoint(self.ckpt_path)
@@ -166,16 +188,33 @@ class Experiment:
         groups = torch.arange(t.num_envs).chunk(span // t.frames_per_batch)
         return list(groups[:-1])
 
+    @property
+    def multi_process(self) -> bool:
+        """Whether the envs are stepped in worker processes (``trainer.collector``)."""
+        return self.cfg.trainer.get("collector", "single") != "single"
+
     def _make_collector(self) -> None:
+        """``trainer.collector=single``: one collector over the run's batched env (its in-flight
+        episodes go into the checkpoint). ``multi_sync``: TorchRL's ``MultiSyncCollector`` over
+        ``trainer.workers`` processes, each stepping ``num_envs / workers`` envs seeded apart;
+        a batch is their steps concatenated (the same ``[num_envs, T]`` layout), and the
+        policy's weights and buffers (exploration noise included) are sent to the workers after
+        every update. A resumed multi-process run starts its envs' episodes afresh."""
         t = self.cfg.trainer
-        env = TransformedEnv(self.env, RewardSum(in_keys=[K.REWARD], out_keys=[EPISODE_REWARD]))
         batches = max(-(-(t.total_frames - self.frames) // t.frames_per_batch), 1)
-        self.collector = Collector(
-            env, self.agent.policy, frames_per_batch=t.frames_per_batch,
-            total_frames=batches * t.frames_per_batch, device=self.cfg.device,
-            auto_register_policy_transforms=False,
-            compile_policy=True if t.get("compile_policy", False) else None,
-        )  # fmt: skip
+        common = dict(frames_per_batch=t.frames_per_batch,
+                      total_frames=batches * t.frames_per_batch, device=self.cfg.device,
+                      auto_register_policy_transforms=False,
+                      compile_policy=True if t.get("compile_policy", False) else None)  # fmt: skip
+        if not self.multi_process:
+            env = TransformedEnv(self.env, RewardSum(in_keys=[K.REWARD], out_keys=[EPISODE_REWARD]))
+            self.collector = Collector(env, self.agent.policy, **common)
+            return
+        per_worker = t.num_envs // t.workers
+        factories = [functools.partial(collection_env, self.cfg.env, per_worker,
+                                       self.cfg.seed + (w + 1) * WORKER_SEED_STRIDE,
+                                       self.cfg.device) for w in range(t.workers)]  # fmt: skip
+        self.collector = MultiSyncCollector(factories, self.agent.policy, cat_results=0, **common)
 
     def _make_logger(self, checkpoint: dict[str, Any] | None) -> None:
         lg = self.cfg.logger
@@ -264,6 +303,8 @@ class Experiment:
             self.collector.reset(index=self._stagger[since_start])
         tick = time.perf_counter()
         update = self.agent.update(batch)
+        if self.multi_process:
+            self.collector.update_policy_weights_()
         self._time["update"] += time.perf_counter() - tick
         bar.update(batch.numel())
         if update is None:  # the agent needs more batches for this iteration
@@ -347,7 +388,7 @@ class Experiment:
             "agent": self.agent.checkpoint_state(), "rng": rng_state(),
             "config": self._plain_config(),
         }  # fmt: skip
-        if isinstance(self.env, UAVDataCollectionEnv):
+        if isinstance(self.env, UAVDataCollectionEnv) and not self.multi_process:
             payload["env_rng"] = self.env.get_rng_state()
             payload["env_state"] = self.env.get_state()  # the in-flight episodes
             payload["carrier"] = self.collector._carrier.to_dict()
