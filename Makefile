@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: install test test-slow lint format bench bench-meta train baselines clean
+.PHONY: install test test-slow lint format bench bench-meta train baselines figures clean
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -38,6 +38,27 @@ train: install  ## the main job: CADRL on the default task, evaluated beside bot
 
 baselines: install  ## evaluate the heuristic policies on the default task
 	$(PY) -m uav_torchrl.evaluate --multirun policy=greedy,greedy_tuned,random,idle
+
+# make figures [BUDGET=reduced|smoke|default|paper]: the paper's studies (Figs. 3-7) as Hydra
+# multiruns (joblib over the local cores), each followed by its report under
+# outputs/experiments/<study>/<BUDGET>/report; launched again, it keeps the finished jobs.
+BUDGET ?= reduced
+EXP := outputs/experiments
+FIG7_smoke := --seeds 0 1 2 --episodes 30 --meta-iterations 2 --source-frames 4000
+FIG7_reduced := --episodes 300 --meta-iterations 30 --source-frames 60000
+FIG7_default :=
+FIG7_paper := --meta-iterations 10000 --source-frames 3000000
+figures: install  ## every paper study at BUDGET=reduced and its figures (docs/experiments.md)
+	$(PY) -m uav_torchrl.train -m experiment=fig3_convergence budget=$(BUDGET)
+	$(PY) -m uav_torchrl.report $(EXP)/fig3_convergence/$(BUDGET)
+	$(PY) -m uav_torchrl.train -m experiment=fig4_sensors budget=$(BUDGET)
+	$(PY) -m uav_torchrl.report $(EXP)/fig4_sensors/$(BUDGET) --x env.n_sensors
+	$(PY) -m uav_torchrl.train -m experiment=fig5_sample_rate budget=$(BUDGET)
+	$(PY) -m uav_torchrl.report $(EXP)/fig5_sample_rate/$(BUDGET) --x env.sample_rate
+	$(PY) -m uav_torchrl.train -m experiment=fig6_tasks budget=$(BUDGET)
+	$(PY) -m uav_torchrl.report $(EXP)/fig6_tasks/$(BUDGET) --x agent.tasks_per_iteration
+	$(PY) -m uav_torchrl.experiments.task_change $(FIG7_$(BUDGET)) --out $(EXP)/fig7_task_change/$(BUDGET) \
+		--figure $(EXP)/fig7_task_change/$(BUDGET)/report/fig7_task_change.png
 
 clean:
 	rm -rf $(VENV) outputs .pytest_cache .ruff_cache *.egg-info

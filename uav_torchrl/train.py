@@ -20,27 +20,38 @@ from omegaconf import DictConfig
 
 from uav_torchrl.agents.heuristics import evaluate_baselines
 from uav_torchrl.cli import entry_point
-from uav_torchrl.errors import EXIT_SIGNAL_BASE
+from uav_torchrl.errors import EXIT_SIGNAL_BASE, check_choice
 from uav_torchrl.training.evaluation import format_table, summarize
 from uav_torchrl.training.experiment import Experiment
-from uav_torchrl.training.resume import resumed_config
+from uav_torchrl.training.resume import checkpoint_path, resumed_config
 from uav_torchrl.utils import tune_allocator
 
 log = logging.getLogger("uav_torchrl.train")
+EXISTING = ("fresh", "continue")  # what a run does in a run dir that holds an earlier run
 
 
 @hydra.main(config_path="conf", config_name="config", version_base="1.3")
 @entry_point
-def main(cfg: DictConfig) -> None:
+def main(cfg: DictConfig) -> float:
+    """Trains, evaluates and returns the final deterministic cost (on a gymnasium task minus
+    the return): the objective of a sweeper (``hydra/sweeper=optuna`` minimises it)."""
     tune_allocator()
     hc = HydraConfig.get()
     name = hc.runtime.choices["agent"]
+    run_dir = Path(hc.runtime.output_dir)
+    check_choice("existing", cfg.get("existing", "fresh"), EXISTING)
+    if cfg.get("existing", "fresh") == "continue" and not cfg.get("resume"):
+        if (run_dir / "eval.json").is_file():  # a finished job of a study launched again
+            log.info("%s finished earlier (existing=continue): kept as it is", run_dir)
+            return objective(json.loads((run_dir / "eval.json").read_text())["metrics"])
+        if checkpoint_path(run_dir).is_file():  # an interrupted one: resume it
+            cfg.resume = str(run_dir)
     if cfg.get("resume"):
         cfg, checkpoint = resumed_config(cfg, hc.overrides.task, hc.runtime.choices)
         name = checkpoint.get("name", name)
         log.info("resuming %s at iteration %d (%d frames)", cfg.resume, checkpoint["iteration"],
                  checkpoint["frames"])  # fmt: skip
-    experiment = Experiment(cfg, Path(hc.runtime.output_dir), name=name)
+    experiment = Experiment(cfg, run_dir, name=name)
     report = experiment.run()
     if report is None:
         stopped(experiment)
@@ -53,6 +64,12 @@ def main(cfg: DictConfig) -> None:
         rows.update(baselines)
     log.info("results:\n%s", format_table(rows))
     log.info("run dir: %s", experiment.run_dir)
+    return objective(report["metrics"])
+
+
+def objective(metrics: dict) -> float:
+    """The value a sweeper minimises: the evaluated cost (a gymnasium task: minus its return)."""
+    return metrics["cost"]["mean"] if "cost" in metrics else -metrics["return"]["mean"]
 
 
 def stopped(experiment: Experiment) -> None:

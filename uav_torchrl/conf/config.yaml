@@ -3,14 +3,18 @@ defaults:
   - agent: cadrl
   - env: uav
   - trainer: default
-  - optional budget: ${agent}_${trainer}   # an agent's own budget for a trainer preset (budget/<agent>_<trainer>.yaml)
+  - budget: null                                 # a scale: default | reduced | paper | smoke (selects the trainer preset)
+  - optional agent_budget: ${agent}_${trainer}   # an agent's own budget for a trainer preset (agent_budget/<agent>_<trainer>.yaml)
   - logger: wandb
-  - override hydra/job_logging: uav
   - _self_
+  - experiment: null           # a study (experiment/<name>.yaml): its sweep, seeds, budget and wandb group; with -m
+  - override hydra/job_logging: uav
+  - override hydra/launcher: joblib   # multiruns spread over the local cores (hydra/launcher=basic: one after another)
 
 seed: 0                      # seeds torch, the training env (seed) and the evaluation env (seed + 1)
 device: cpu                  # where envs and networks live (cpu or cuda)
 resume: null                 # RUN_DIR of an interrupted run: continue it with its own config (budgets, logging and device may be overridden)
+existing: fresh              # a run dir holding an earlier run: fresh (train anew over it) | continue (keep it if finished, resume it if checkpointed; the studies' default)
 compare_baselines: true      # after training on env=uav, print the AoI heuristic and random beside it
 
 hydra:
@@ -22,6 +26,9 @@ hydra:
     subdir: ${hydra:job.num}_${uav_flat:${hydra:job.override_dirname}}
   job:
     chdir: false
+    config:
+      override_dirname:
+        exclude_keys: [experiment, budget]   # a study's folder already names both (outputs/experiments/<study>/<budget>)
   help:
     app_name: uav_torchrl.train
     header: |

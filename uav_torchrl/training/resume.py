@@ -16,9 +16,11 @@ from uav_torchrl.training.checkpoint import CheckpointError, load_checkpoint
 # Config keys a resumed run may change (budgets, logging, where it runs).
 RESUMABLE = (
     "resume",
+    "existing",
     "device",
     "compare_baselines",
     "logger",
+    "trainer.name",
     "trainer.total_frames",
     "trainer.progress",
     "trainer.eval_at_start",
@@ -33,6 +35,8 @@ RESUMABLE = (
 ABSENT = {
     "env.kernel": "torch",
     "trainer.stagger": False,
+    "trainer.collector": "single",
+    "trainer.workers": 2,
     "agent.actor.schedule_head": "linear",
     "agent.actor.scorer_cells": [64, 64],
 }

@@ -1,9 +1,12 @@
 # The default budget: 300k frames (3000 UAV episodes), about 2.5 minutes of CADRL here.
+name: default                # the preset's name (the experiments' output folders: outputs/experiments/<study>/<name>)
 total_frames: 300000         # env steps to collect (3000 UAV episodes)
 frames_per_batch: 2000       # one on-policy batch (paper D = 2048; 2000 = 20 whole episodes)
 num_envs: 40                 # envs collecting in parallel: a batch is half an episode of each
 stagger: true                # spreads episodes over the horizon when a batch holds part of each
 compile_policy: true         # torch.compile the collector's policy (about 15 s once; 2.4x faster steps)
+collector: single            # single (one process) | multi_sync (TorchRL's MultiSyncCollector: trainer.workers processes step the envs)
+workers: 2                   # processes of a multi-process collector (a divisor of num_envs)
 eval_interval: 10            # iterations between deterministic evaluations
 eval_episodes: 20            # episodes per evaluation (run in parallel)
 checkpoint_interval: 10      # iterations between checkpoints (also on SIGINT/SIGTERM and at the end)

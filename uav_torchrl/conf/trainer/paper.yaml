@@ -1,9 +1,12 @@
 # The paper's budget: E = 30000 episodes of T = 100 slots (Table II).
+name: paper                # the preset's name (the experiments' output folders: outputs/experiments/<study>/<name>)
 total_frames: 3000000
 frames_per_batch: 2000
 num_envs: 100                # envs collecting in parallel: a batch is 20 slots of each (5x fewer steps than 20 envs)
 stagger: true                # spreads episodes over the horizon when a batch holds part of each
 compile_policy: true         # torch.compile the collector's policy (about 15 s once; 2.4x faster steps)
+collector: single            # single (one process) | multi_sync (TorchRL's MultiSyncCollector: trainer.workers processes step the envs)
+workers: 2                   # processes of a multi-process collector (a divisor of num_envs)
 eval_interval: 50
 eval_episodes: 100
 checkpoint_interval: 50

@@ -1,0 +1,170 @@
+"""The studies (``conf/experiment/``) as users launch them: every study composes with each of
+its sweep values; smoke multiruns through joblib and submitit_local leave per-job outputs that
+the report aggregates; a study launched again keeps its finished jobs and resumes a stopped
+one; the Optuna sweeper minimises the returned cost; the two-worker collector trains."""
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+import yaml
+from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
+
+from tests.conftest import CONF_DIR
+from uav_torchrl.errors import ConfigError
+from uav_torchrl.report import main as report
+from uav_torchrl.training.experiment import Experiment
+
+STUDIES = sorted(p.stem for p in (CONF_DIR / "experiment").glob("*.yaml"))
+# CADRL at its smallest: 2000 frames, 4 evaluation episodes, N = 5
+NETS = ["agent.actor.trunk_cells=[32,32]", "agent.critic.cells=[32]", "env.n_sensors=5"]
+TINY = [*NETS, "trainer.total_frames=2000"]
+
+
+def train(tmp_path, *args, timeout=600):
+    env = {k: v for k, v in os.environ.items() if k != "HYDRA_FULL_ERROR"}
+    return subprocess.run([sys.executable, "-m", "uav_torchrl.train", *args], cwd=tmp_path,
+                          capture_output=True, text=True, env=env, timeout=timeout)  # fmt: skip
+
+
+def jobs(sweep):
+    return sorted(p for p in sweep.iterdir() if p.is_dir() and (p / "metrics.csv").is_file())
+
+
+def test_the_paper_studies_and_ablations_are_all_there():
+    assert {"fig3_convergence", "fig4_sensors", "fig5_sample_rate", "fig6_tasks",
+            "ablation_loss", "ablation_discrete_head", "ablation_schedule_head",
+            "ablation_continuous", "ablation_maml", "ablation_weights", "ablation_solar",
+            "optuna_cadrl"} <= set(STUDIES)  # fmt: skip
+
+
+@pytest.mark.parametrize("study", STUDIES)
+def test_every_study_composes_with_each_of_its_sweep_values(study):
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        cfg = compose("config", overrides=[f"experiment={study}"], return_hydra_config=True)
+        assert cfg.logger.group == study and cfg.existing == "continue"
+        assert cfg.trainer.name in ("reduced", "default")
+        assert OmegaConf.to_container(cfg.hydra.sweep)["dir"].startswith(
+            f"outputs/experiments/{study}/"
+        )
+        params = cfg.hydra.sweeper.params
+        assert params, study
+        if study.startswith("optuna"):
+            return
+        assert "seed" in params and len(str(params.seed).split(",")) >= 3
+        for key, values in params.items():
+            for value in str(values).split(","):
+                one = compose("config", overrides=[f"experiment={study}", "budget=smoke",
+                                                   f"{key}={value}"])  # fmt: skip
+                assert one.trainer.name == "smoke"
+                node = OmegaConf.select(one, key)
+                if not OmegaConf.is_config(node) and "/" not in key:  # a value, not a group
+                    assert str(node).lower() == value, (key, value)
+
+
+def test_budget_picks_the_trainer_preset_with_the_agents_own_specialisation():
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        reduced = compose("config", overrides=["agent=dqn", "budget=reduced"])
+        paper = compose("config", overrides=["agent=mlcadrl", "budget=paper"])
+        smoke = compose("config", overrides=["experiment=fig3_convergence", "budget=smoke"])
+    assert reduced.trainer.name == "reduced" and reduced.trainer.total_frames == 25000
+    assert reduced.agent.replay.warmup_frames == 5000  # agent_budget/offpolicy_reduced.yaml
+    assert paper.trainer.name == "paper"
+    assert paper.trainer.total_frames == paper.trainer.frames_per_batch * 2 * 10000
+    assert smoke.trainer.total_frames == 4000  # the command line's budget beats the study's
+
+
+def test_a_joblib_study_writes_its_jobs_reports_them_and_keeps_them_when_launched_again(tmp_path):
+    args = ["-m", "experiment=ablation_loss", "budget=smoke", "seed=0", *TINY,
+            "logger=wandb", "hydra.sweep.dir=study"]  # fmt: skip
+    out = train(tmp_path, *args)
+    assert out.returncode == 0, out.stderr[-3000:]
+    sweep = tmp_path / "study"
+    found = jobs(sweep)
+    assert len(found) == 2
+    assert "agent-loss=trpo" in found[0].name and "agent-loss=ppo" in found[1].name
+    assert not any("experiment=" in p.name or "budget=" in p.name for p in found)  # its folder
+    hydra_cfg = yaml.safe_load((found[0] / ".hydra" / "hydra.yaml").read_text())["hydra"]
+    assert hydra_cfg["launcher"]["_target_"].endswith("JoblibLauncher")
+    for job in found:
+        cfg = yaml.safe_load((job / ".hydra" / "config.yaml").read_text())
+        assert cfg["logger"]["group"] == "ablation_loss"
+        assert (job / "eval.json").is_file() and (job / "baselines.json").is_file()
+        assert list((job / "wandb").glob("offline-run-*"))  # offline, under the run dir
+
+    report([str(sweep), "--x", "agent/loss", "--out", str(tmp_path / "rep")])
+    table = (tmp_path / "rep" / "report.md").read_text()
+    assert " | ppo | 1 | " in table and " | trpo | 1 | " in table
+    assert (tmp_path / "rep" / "sweep_agent_loss.pdf").is_file()
+
+    before = {job: (job / "metrics.csv").stat().st_mtime_ns for job in found}
+    again = train(tmp_path, *args)
+    assert again.returncode == 0, again.stderr[-3000:]
+    assert {job: (job / "metrics.csv").stat().st_mtime_ns for job in found} == before
+    assert "finished earlier (existing=continue)" in (found[0] / "train.log").read_text()
+
+
+def test_a_stopped_job_of_a_study_resumes_when_launched_again(tmp_path):
+    args = ["experiment=ablation_loss", "budget=smoke", "logger=none", *NETS,
+            "compare_baselines=false", "hydra.run.dir=job"]  # fmt: skip
+    assert train(tmp_path, *args, "trainer.total_frames=2000").returncode == 0
+    (tmp_path / "job" / "eval.json").unlink()  # as if stopped after its last checkpoint
+    out = train(tmp_path, *args, "trainer.total_frames=3000")
+    assert out.returncode == 0, out.stderr[-3000:]
+    log = (tmp_path / "job" / "train.log").read_text()
+    assert "resuming" in log
+    assert json.loads((tmp_path / "job" / "eval.json").read_text())["frames"] == 3000
+
+
+def test_a_submitit_local_multirun_gives_jobs_the_report_aggregates(tmp_path):
+    out = train(tmp_path, "-m", "hydra/launcher=submitit_local", "trainer=smoke", *TINY,
+                "logger=csv", "seed=0,1", "hydra.sweep.dir=study")  # fmt: skip
+    assert out.returncode == 0, out.stderr[-3000:]
+    found = jobs(tmp_path / "study")
+    assert len(found) == 2 and all((job / "eval.json").is_file() for job in found)
+    assert (tmp_path / "study" / ".submitit").is_dir()
+    report([str(tmp_path / "study"), "--out", str(tmp_path / "rep")])
+    rows = (tmp_path / "rep" / "report.md").read_text().splitlines()[2:]
+    assert rows[0].split(" | ")[1] == "2"  # one label, its two seeds
+
+
+def test_the_optuna_sweeper_minimises_the_cost_the_runs_return(tmp_path):
+    out = train(tmp_path, "-m", "experiment=optuna_cadrl", "budget=smoke", *TINY,
+                "hydra.sweeper.n_trials=2", "logger=none", "compare_baselines=false",
+                "hydra.sweep.dir=study")  # fmt: skip
+    assert out.returncode == 0, out.stderr[-3000:]
+    result = yaml.safe_load((tmp_path / "study" / "optimization_results.yaml").read_text())
+    costs = [json.loads((job / "eval.json").read_text())["metrics"]["cost"]["mean"]
+             for job in jobs(tmp_path / "study")]  # fmt: skip
+    assert len(costs) == 2
+    assert result["best_value"] == pytest.approx(min(costs))
+    assert set(result["best_params"]) == {"agent.loss.max_kl", "agent.loss.critic_lr",
+                                          "agent.lmbda"}  # fmt: skip
+
+
+def test_a_two_worker_collector_trains_evaluates_and_resumes(tmp_path):
+    args = ["trainer=smoke", *TINY, "logger=none", "compare_baselines=false",
+            "trainer.collector=multi_sync", "trainer.workers=2", "hydra.run.dir=run"]  # fmt: skip
+    out = train(tmp_path, *args)
+    assert out.returncode == 0, out.stderr[-3000:]
+    report_ = json.loads((tmp_path / "run" / "eval.json").read_text())
+    assert report_["frames"] == 2000 and report_["metrics"]["cost"]["n"] == 4
+    out = train(tmp_path, "resume=run", "trainer.total_frames=3000")
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert json.loads((tmp_path / "run" / "eval.json").read_text())["frames"] == 3000
+
+
+@pytest.mark.parametrize(
+    ("override", "field"),
+    [("trainer.workers=3", "trainer.workers"), ("trainer.stagger=true", "trainer.stagger"),
+     ("trainer.collector=ray_cluster", "trainer.collector")],
+)  # fmt: skip
+def test_a_collector_setting_that_cannot_work_is_an_error_naming_it(tmp_path, override, field):
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        cfg = compose("config", overrides=["trainer=smoke", *TINY, "logger=none",
+                                           "trainer.collector=multi_sync", override])  # fmt: skip
+    with pytest.raises(ConfigError, match=field.replace(".", r"\.")):
+        Experiment(cfg, tmp_path / "run")
