@@ -41,10 +41,15 @@ def main(cfg: DictConfig) -> float:
     run_dir = Path(hc.runtime.output_dir)
     check_choice("existing", cfg.get("existing", "fresh"), EXISTING)
     if cfg.get("existing", "fresh") == "continue" and not cfg.get("resume"):
-        if (run_dir / "eval.json").is_file():  # a finished job of a study launched again
+        done = (
+            json.loads((run_dir / "eval.json").read_text())
+            if (run_dir / "eval.json").is_file()
+            else None
+        )
+        if done is not None and done["frames"] >= cfg.trainer.total_frames:  # a finished job
             log.info("%s finished earlier (existing=continue): kept as it is", run_dir)
-            return objective(json.loads((run_dir / "eval.json").read_text())["metrics"])
-        if checkpoint_path(run_dir).is_file():  # an interrupted one: resume it
+            return objective(done["metrics"])
+        if checkpoint_path(run_dir).is_file():  # stopped, or finished with a smaller budget
             cfg.resume = str(run_dir)
     if cfg.get("resume"):
         cfg, checkpoint = resumed_config(cfg, hc.overrides.task, hc.runtime.choices)

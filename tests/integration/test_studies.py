@@ -107,15 +107,17 @@ def test_a_joblib_study_writes_its_jobs_reports_them_and_keeps_them_when_launche
     assert "finished earlier (existing=continue)" in (found[0] / "train.log").read_text()
 
 
-def test_a_stopped_job_of_a_study_resumes_when_launched_again(tmp_path):
+def test_a_stopped_or_smaller_job_of_a_study_resumes_when_launched_again(tmp_path):
     args = ["experiment=ablation_loss", "budget=smoke", "logger=none", *NETS,
             "compare_baselines=false", "hydra.run.dir=job"]  # fmt: skip
     assert train(tmp_path, *args, "trainer.total_frames=2000").returncode == 0
     (tmp_path / "job" / "eval.json").unlink()  # as if stopped after its last checkpoint
-    out = train(tmp_path, *args, "trainer.total_frames=3000")
+    out = train(tmp_path, *args, "trainer.total_frames=2000")
     assert out.returncode == 0, out.stderr[-3000:]
-    log = (tmp_path / "job" / "train.log").read_text()
-    assert "resuming" in log
+    assert "resuming" in (tmp_path / "job" / "train.log").read_text()
+    assert json.loads((tmp_path / "job" / "eval.json").read_text())["frames"] == 2000
+    out = train(tmp_path, *args, "trainer.total_frames=3000")  # the study's budget grew
+    assert out.returncode == 0, out.stderr[-3000:]
     assert json.loads((tmp_path / "job" / "eval.json").read_text())["frames"] == 3000
 
 
@@ -145,26 +147,30 @@ def test_the_optuna_sweeper_minimises_the_cost_the_runs_return(tmp_path):
                                           "agent.lmbda"}  # fmt: skip
 
 
-def test_a_two_worker_collector_trains_evaluates_and_resumes(tmp_path):
-    args = ["trainer=smoke", *TINY, "logger=none", "compare_baselines=false",
-            "trainer.collector=multi_sync", "trainer.workers=2", "hydra.run.dir=run"]  # fmt: skip
-    out = train(tmp_path, *args)
+def test_a_two_worker_collector_trains_in_a_joblib_job_and_resumes(tmp_path):
+    out = train(tmp_path, "-m", "trainer=smoke", *TINY, "logger=none", "compare_baselines=false",
+                "trainer.collector=multi_sync", "trainer.workers=2", "seed=0",
+                "hydra.sweep.dir=study")  # fmt: skip
     assert out.returncode == 0, out.stderr[-3000:]
-    report_ = json.loads((tmp_path / "run" / "eval.json").read_text())
+    (job,) = jobs(tmp_path / "study")
+    report_ = json.loads((job / "eval.json").read_text())
     assert report_["frames"] == 2000 and report_["metrics"]["cost"]["n"] == 4
-    out = train(tmp_path, "resume=run", "trainer.total_frames=3000")
+    out = train(tmp_path, f"resume='{job}'", "trainer.total_frames=3000")
     assert out.returncode == 0, out.stderr[-3000:]
-    assert json.loads((tmp_path / "run" / "eval.json").read_text())["frames"] == 3000
+    assert json.loads((job / "eval.json").read_text())["frames"] == 3000
 
 
 @pytest.mark.parametrize(
     ("override", "field"),
     [("trainer.workers=3", "trainer.workers"), ("trainer.stagger=true", "trainer.stagger"),
-     ("trainer.collector=ray_cluster", "trainer.collector")],
+     ("trainer.collector=ray_cluster", "trainer.collector"),
+     ("agent=mlcadrl trainer.workers=5", "trainer.collector"),  # I K = 75 envs
+     ("agent=cadrl_dr", "trainer.collector")],
 )  # fmt: skip
 def test_a_collector_setting_that_cannot_work_is_an_error_naming_it(tmp_path, override, field):
+    base = [o for o in TINY if "agent=" not in override or not o.startswith("env.")]  # N = 20
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        cfg = compose("config", overrides=["trainer=smoke", *TINY, "logger=none",
-                                           "trainer.collector=multi_sync", override])  # fmt: skip
+        overrides = ["trainer=smoke", *base, "logger=none", "trainer.collector=multi_sync"]
+        cfg = compose("config", overrides=[*overrides, *override.split()])
     with pytest.raises(ConfigError, match=field.replace(".", r"\.")):
-        Experiment(cfg, tmp_path / "run")
+        Experiment(cfg, tmp_path / "run", name=override.split()[0].partition("=")[2])

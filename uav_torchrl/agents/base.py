@@ -38,6 +38,12 @@ class Agent(nn.Module):
         meta-iteration's phases)."""
         return 1
 
+    @property
+    def steers_env(self) -> bool:
+        """Whether the agent sets the training env's tasks between batches (MLCADRL's
+        meta-batches, domain randomisation): it needs the envs in its own process."""
+        return False
+
     def update(self, batch: TensorDictBase) -> dict[str, float] | None:
         """Consumes one collected batch ``[num_envs, frames_per_batch / num_envs]``; returns
         the iteration's metrics (``loss/...``, ``train/...``, ``time/...``) when the batch

@@ -290,6 +290,10 @@ class CADRL(Agent):
         """The exploration policy the collector runs (and, in deterministic mode, evaluation)."""
         return self.actor
 
+    @property
+    def steers_env(self) -> bool:
+        return self.sampler is not None
+
     def update(self, batch: TensorDictBase) -> dict[str, float]:
         """One training iteration on a collected batch; returns ``loss/...`` metrics. With
         ``tasks``, every env gets a new pending task, in play from its next reset after this

@@ -110,6 +110,10 @@ class MLCADRL(Agent):
         return self._policy
 
     @property
+    def steers_env(self) -> bool:
+        return True
+
+    @property
     def batches_per_iteration(self) -> int:
         return self.maml.inner_steps + 1
 

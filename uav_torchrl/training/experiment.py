@@ -11,6 +11,7 @@ from __future__ import annotations
 import functools
 import json
 import math
+import multiprocessing
 import signal
 import time
 from contextlib import contextmanager
@@ -104,6 +105,10 @@ class Experiment:
         with config_scope("agent"):
             self.agent = instantiate(self.cfg.agent, env=self.env, device=self.cfg.device,
                                      **fresh_networks(self.cfg.agent, checkpoint))  # fmt: skip
+        if self.multi_process and self.agent.steers_env:
+            raise ConfigError("trainer.collector", self.cfg.trainer.collector,
+                              f"single for agent={self.name} (it sets the training envs' "
+                              "tasks between batches, which workers would not see)")  # fmt: skip
         per_iteration = self.cfg.trainer.frames_per_batch * self.agent.batches_per_iteration
         if self.agent.batches_per_iteration > 1 and self.cfg.trainer.total_frames % per_iteration:
             raise ConfigError("trainer.total_frames", self.cfg.trainer.total_frames,
@@ -210,6 +215,9 @@ class Experiment:
             env = TransformedEnv(self.env, RewardSum(in_keys=[K.REWARD], out_keys=[EPISODE_REWARD]))
             self.collector = Collector(env, self.agent.policy, **common)
             return
+        if multiprocessing.get_start_method(allow_none=True) not in ("fork", "spawn", "forkserver"):
+            # a joblib (loky) job's own start method cannot start TorchRL's worker processes
+            multiprocessing.set_start_method("spawn", force=True)
         per_worker = t.num_envs // t.workers
         factories = [functools.partial(collection_env, self.cfg.env, per_worker,
                                        self.cfg.seed + (w + 1) * WORKER_SEED_STRIDE,

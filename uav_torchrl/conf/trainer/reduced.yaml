@@ -1,14 +1,14 @@
-# The reduced budget of the studies (budget=reduced, `make figures`): 60k frames (600 UAV episodes), about 40 s of CADRL here.
+# The reduced budget of the studies (budget=reduced, `make figures`): 200k frames (2000 UAV episodes), about 3 minutes of CADRL here.
 name: reduced                # the preset's name (the experiments' output folders: outputs/experiments/<study>/<name>)
-total_frames: 60000          # a fifth of the default budget: the studies' trends, not the final levels
+total_frames: 200000         # two thirds of the default budget: where CADRL passes the paper's heuristic
 frames_per_batch: 2000       # one on-policy batch (paper D = 2048)
 num_envs: 40                 # a batch is half an episode of each env
 stagger: true                # spreads episodes over the horizon when a batch holds part of each
 compile_policy: false        # a short run does not repay torch.compile's 15 s
 collector: single            # single (one process) | multi_sync (TorchRL's MultiSyncCollector: trainer.workers processes step the envs)
 workers: 2                   # processes of a multi-process collector (a divisor of num_envs)
-eval_interval: 5             # iterations (10k frames) between deterministic evaluations
+eval_interval: 10            # iterations (20k frames) between deterministic evaluations
 eval_episodes: 20            # episodes per evaluation (the same episodes for every method of a study)
-checkpoint_interval: 5       # iterations between checkpoints (also on SIGINT/SIGTERM and at the end)
+checkpoint_interval: 10      # iterations between checkpoints (also on SIGINT/SIGTERM and at the end)
 progress: false              # many jobs share a terminal
 eval_at_start: false          # also evaluate the policy before training (a row at frames 0)
