@@ -36,8 +36,8 @@ from uav_torchrl.training.logging import read_rows
 
 # Overrides left out of a run's label: those that do not change what it learns, and the study
 # and budget that its folder already names (outputs/experiments/<study>/<budget>).
-IGNORED = ("seed", "logger", "trainer.progress", "device", "compare_baselines", "experiment",
-           "budget")  # fmt: skip
+IGNORED = ("seed", "logger", "trainer.progress", "device", "compare_baselines", "existing",
+           "experiment", "budget")  # fmt: skip
 FINAL = ("cost", "avg_aoi", "avg_energy", "restoring_frac")
 SWEPT = ("cost", "avg_aoi", "avg_energy", "seconds")  # the panels of a sweep figure
 UNITS = {"avg_aoi": "avg AoI (slots)", "avg_energy": "avg energy (J/slot)",
@@ -145,13 +145,15 @@ def sweep(dirs: list[Path], key: str) -> dict[str, dict[float | str, list[dict]]
     for d in dirs:
         for run in run_dirs(d):
             kept, _ = overrides_of(run)
-            values = [item.partition("=")[2] for item in kept if item.partition("=")[0] == key]
+            values = [i.partition("=")[2] for i in kept if i.lstrip("+~").partition("=")[0] == key]
             finals = _finals(run)
             if not values or "final" not in finals:
                 continue
-            rest = ",".join(item for item in kept if item.partition("=")[0] != key)
+            rest = ",".join(i for i in kept if i.lstrip("+~").partition("=")[0] != key)
             rows = read_rows(run / "metrics.csv", 10**12)
-            finals["seconds"] = rows[-1].get("time/elapsed", float("nan")) if rows else 0.0
+            # collection and updates over every row: a resumed run's time/elapsed restarts
+            finals["seconds"] = sum(r.get("time/collect", 0.0) + r.get("time/update", 0.0)
+                                    for r in rows)  # fmt: skip
             try:
                 value: float | str = float(values[0])
             except ValueError:
@@ -160,6 +162,11 @@ def sweep(dirs: list[Path], key: str) -> dict[str, dict[float | str, list[dict]]
     if not out:
         raise ValueError(f"no finished run of {[str(d) for d in dirs]} sets {key}=...")
     return out
+
+
+def _in_order(xs: dict) -> list:
+    """A sweep's ``(value, runs)`` pairs, numbers first in order, then strings."""
+    return sorted(xs.items(), key=lambda kv: (isinstance(kv[0], str), kv[0]))
 
 
 def _heuristics(points: dict[str, dict]) -> list[str]:
@@ -187,13 +194,13 @@ def sweep_figure(points: dict[str, dict], key: str, out: Path) -> Path:
     fig, axes = plt.subplots(1, len(SWEPT), figsize=(4.2 * len(SWEPT), 3.8))
     for ax, metric in zip(axes, SWEPT, strict=True):
         for i, (label, xs) in enumerate(points.items()):
-            line = [(x, *mean_ci(v)) for x, fs in sorted(xs.items())
+            line = [(x, *mean_ci(v)) for x, fs in _in_order(xs)
                     if (v := _values(fs, "final", metric))]  # fmt: skip
             if line:
                 x, m, h = zip(*line, strict=True)
                 ax.errorbar(x, m, yerr=h, color=f"C{i}", marker="o", capsize=3, label=label)
         for j, name in enumerate(_heuristics(points)):
-            line = [(x, sum(v) / len(v)) for x, fs in sorted(merged.items())
+            line = [(x, sum(v) / len(v)) for x, fs in _in_order(merged)
                     if (v := _values(fs, name, metric))]  # fmt: skip
             if line:
                 ax.plot(*zip(*line, strict=True), ls="--", marker=".",
@@ -212,7 +219,7 @@ def sweep_table(points: dict[str, dict], key: str) -> str:
     lines = [f"| label | {key} | n | " + " | ".join(columns) + " |",
              "|---|---:|---:|" + "---:|" * len(columns)]  # fmt: skip
     for label, xs in points.items():
-        for x, fs in sorted(xs.items()):
+        for x, fs in _in_order(xs):
             cells = [_cell(_values(fs, "final", m)) for m in SWEPT]
             cells += [_cell(_values(fs, h, "cost")) for h in heuristics]
             shown = f"{x:g}" if isinstance(x, float) else x

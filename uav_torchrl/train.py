@@ -23,7 +23,7 @@ from uav_torchrl.cli import entry_point
 from uav_torchrl.errors import EXIT_SIGNAL_BASE, check_choice
 from uav_torchrl.training.evaluation import format_table, summarize
 from uav_torchrl.training.experiment import Experiment
-from uav_torchrl.training.resume import checkpoint_path, resumed_config
+from uav_torchrl.training.resume import checkpoint_path, resumed_config, with_resumable_keys
 from uav_torchrl.utils import tune_allocator
 
 log = logging.getLogger("uav_torchrl.train")
@@ -39,6 +39,7 @@ def main(cfg: DictConfig) -> float:
     hc = HydraConfig.get()
     name = hc.runtime.choices["agent"]
     run_dir = Path(hc.runtime.output_dir)
+    continuing = False
     check_choice("existing", cfg.get("existing", "fresh"), EXISTING)
     if cfg.get("existing", "fresh") == "continue" and not cfg.get("resume"):
         done = (
@@ -51,8 +52,12 @@ def main(cfg: DictConfig) -> float:
             return objective(done["metrics"])
         if checkpoint_path(run_dir).is_file():  # stopped, or finished with a smaller budget
             cfg.resume = str(run_dir)
+            continuing = True
     if cfg.get("resume"):
+        composed = cfg
         cfg, checkpoint = resumed_config(cfg, hc.overrides.task, hc.runtime.choices)
+        if continuing:  # the study's budget as its files now say, not the checkpoint's
+            cfg = with_resumable_keys(cfg, composed)
         name = checkpoint.get("name", name)
         log.info("resuming %s at iteration %d (%d frames)", cfg.resume, checkpoint["iteration"],
                  checkpoint["frames"])  # fmt: skip

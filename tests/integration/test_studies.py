@@ -5,8 +5,10 @@ one; the Optuna sweeper minimises the returned cost; the two-worker collector tr
 
 import json
 import os
+import signal
 import subprocess
 import sys
+import time
 
 import pytest
 import yaml
@@ -17,6 +19,7 @@ from tests.conftest import CONF_DIR
 from uav_torchrl.errors import ConfigError
 from uav_torchrl.report import main as report
 from uav_torchrl.training.experiment import Experiment
+from uav_torchrl.training.resume import with_resumable_keys
 
 STUDIES = sorted(p.stem for p in (CONF_DIR / "experiment").glob("*.yaml"))
 # CADRL at its smallest: 2000 frames, 4 evaluation episodes, N = 5
@@ -121,6 +124,20 @@ def test_a_stopped_or_smaller_job_of_a_study_resumes_when_launched_again(tmp_pat
     assert json.loads((tmp_path / "job" / "eval.json").read_text())["frames"] == 3000
 
 
+def test_a_study_launched_again_resumes_its_jobs_with_the_budget_its_files_now_give():
+    """A budget changed in a preset file (no command-line key) reaches the resumed jobs; what
+    is not resumable stays the checkpoint's."""
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        before = compose("config", overrides=["experiment=ablation_loss", "budget=smoke"])
+        now = compose("config", overrides=["experiment=ablation_loss", "budget=reduced"])
+    resumed = with_resumable_keys(OmegaConf.create(OmegaConf.to_container(before)), now)
+    assert resumed.trainer.total_frames == now.trainer.total_frames == 200000
+    assert resumed.trainer.eval_interval == now.trainer.eval_interval
+    assert resumed.trainer.name == "reduced"
+    assert resumed.trainer.num_envs == before.trainer.num_envs != now.trainer.num_envs
+    assert resumed.trainer.stagger == before.trainer.stagger
+
+
 def test_a_submitit_local_multirun_gives_jobs_the_report_aggregates(tmp_path):
     out = train(tmp_path, "-m", "hydra/launcher=submitit_local", "trainer=smoke", *TINY,
                 "logger=csv", "seed=0,1", "hydra.sweep.dir=study")  # fmt: skip
@@ -174,3 +191,17 @@ def test_a_collector_setting_that_cannot_work_is_an_error_naming_it(tmp_path, ov
         cfg = compose("config", overrides=[*overrides, *override.split()])
     with pytest.raises(ConfigError, match=field.replace(".", r"\.")):
         Experiment(cfg, tmp_path / "run", name=override.split()[0].partition("=")[2])
+
+
+def test_slurms_warning_signal_sigusr2_checkpoints_and_stops_a_run(tmp_path):
+    args = [sys.executable, "-m", "uav_torchrl.train", "trainer=smoke", *NETS, "logger=none",
+            "trainer.total_frames=40000", "hydra.run.dir=run"]  # fmt: skip
+    proc = subprocess.Popen(args, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    ckpt = tmp_path / "run" / "checkpoints" / "last.pt"
+    deadline = time.time() + 120
+    while not ckpt.exists() and time.time() < deadline:
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGUSR2)
+    out = proc.communicate(timeout=120)[0].decode()
+    assert proc.returncode == 128 + signal.SIGUSR2, out[-2000:]
+    assert "stopped by SIGUSR2" in out and not (tmp_path / "run" / "eval.json").exists()

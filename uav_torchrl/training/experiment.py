@@ -405,14 +405,17 @@ class Experiment:
 
     @contextmanager
     def _stop_signals(self):
-        """SIGINT/SIGTERM finish the current iteration, checkpoint and stop; a second one exits."""
+        """SIGINT/SIGTERM (and SIGUSR2, which submitit has Slurm send ``signal_delay_s`` before
+        a job's time limit) finish the current iteration, checkpoint and stop; a second one
+        exits."""
 
         def handler(signum, frame):
             if self.stopped_by is not None:
                 raise KeyboardInterrupt
             self.stopped_by = signum
 
-        previous = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+        stops = (signal.SIGINT, signal.SIGTERM, signal.SIGUSR2)
+        previous = {s: signal.signal(s, handler) for s in stops}
         try:
             yield
         finally:

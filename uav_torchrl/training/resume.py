@@ -122,3 +122,16 @@ def _leaves(tree: Any, prefix: str) -> Iterator[str]:
             yield from _leaves(v, f"{prefix}.{k}")
     else:
         yield prefix
+
+
+def with_resumable_keys(resumed: DictConfig, composed: DictConfig) -> DictConfig:
+    """``resumed`` with every :data:`RESUMABLE` key (budgets, logging, placement) taken from
+    ``composed``: what a study launched again (``existing=continue``) resumes its jobs with, so
+    that a budget changed in a preset file reaches them, not only one given on the command
+    line. The other keys stay the checkpoint's."""
+    current = OmegaConf.to_container(composed, resolve=True)
+    for key in RESUMABLE[1:]:
+        value = _get(current, key)
+        if value is not _MISSING:
+            OmegaConf.update(resumed, key, value, force_add=True, merge=False)
+    return resumed

@@ -9,7 +9,7 @@ trainer:
   checkpoint_interval: 5       # each checkpoint holds the replay buffer
 agent:
   replay:
-    warmup_frames: 5000        # then 0.1 updates a frame (2000 in all): what keeps make figures within 3 hours
+    warmup_frames: 5000        # then 0.1 updates a frame (2000 in all), for make figures' time
     utd_ratio: 0.1
   exploration:
     annealing_frames: 15000    # epsilon / the noise reach their end values at 15k frames
