@@ -60,7 +60,13 @@ WORKER_SEED_STRIDE = 1_000_003  # worker w's envs are seeded seed + (w + 1) * th
 def collection_env(env_cfg: DictConfig, num_envs: int, seed: int, device: str) -> EnvBase:
     """A batched env of ``env_cfg`` with the running episode return (``episode_reward``), as
     every collector steps it; a module-level function, so a worker process can build it."""
-    env = instantiate(env_cfg, batch_size=[num_envs], seed=seed, device=device)
+    return with_episode_return(
+        instantiate(env_cfg, batch_size=[num_envs], seed=seed, device=device)
+    )
+
+
+def with_episode_return(env: EnvBase) -> EnvBase:
+    """``env`` with the running episode return (``episode_reward``) that the metrics read."""
     return TransformedEnv(env, RewardSum(in_keys=[K.REWARD], out_keys=[EPISODE_REWARD]))
 
 
@@ -141,7 +147,7 @@ class Experiment:
         for name in ("stagger", "compile_policy", "progress", "eval_at_start"):
             check_bool(f"trainer.{name}", t.get(name, False))
         check_choice("trainer.collector", t.get("collector", "single"), COLLECTORS)
-        if t.get("collector", "single") != "single":
+        if self.multi_process:
             check_number("trainer.workers", t.workers, 2, integer=True)
             if t.num_envs % t.workers:
                 raise ConfigError("trainer.workers", t.workers,
@@ -212,8 +218,7 @@ class Experiment:
                       auto_register_policy_transforms=False,
                       compile_policy=True if t.get("compile_policy", False) else None)  # fmt: skip
         if not self.multi_process:
-            env = TransformedEnv(self.env, RewardSum(in_keys=[K.REWARD], out_keys=[EPISODE_REWARD]))
-            self.collector = Collector(env, self.agent.policy, **common)
+            self.collector = Collector(with_episode_return(self.env), self.agent.policy, **common)
             return
         if multiprocessing.get_start_method(allow_none=True) not in ("fork", "spawn", "forkserver"):
             # a joblib (loky) job's own start method cannot start TorchRL's worker processes
