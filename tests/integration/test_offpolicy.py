@@ -93,11 +93,23 @@ def test_the_evaluate_entry_point_runs_an_off_policy_checkpoint(tmp_path):
         ("agent.replay.utd_ratio=0", "agent.replay.utd_ratio"),
         ("agent.exploration.eps_end=2.0", "agent.exploration.eps_end"),
         ("agent.gamma=1.5", "agent.gamma"),
+        ("agent.q_head=branching", "agent.q_head"),
     ],
 )
 def test_bad_off_policy_values_name_their_field(tmp_path, override, field):
     with pytest.raises(ConfigError, match=rf"^{field}="):
         run(tmp_path, "dqn", override)
+
+
+def test_dqn_trains_with_the_factored_q_head(tmp_path):
+    from uav_torchrl.modules.hybrid import FactoredQ
+
+    experiment = run(tmp_path, "dqn", "agent.q_head=factored", "trainer.total_frames=2000")
+    report = experiment.run()
+    assert any(isinstance(m, FactoredQ) for m in experiment.agent.modules())
+    last = rows(tmp_path / "run")[-1]
+    assert last["train/updates"] == 250.0 and last["loss/value"] > 0
+    assert report["policy"] == "dqn" and "cost" in report["metrics"]
 
 
 def test_hard_target_updates_copy_the_network_every_interval(tmp_path):

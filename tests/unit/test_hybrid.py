@@ -9,9 +9,11 @@ from tensordict import TensorDict
 from torch import nn
 from torchrl.objectives import SoftUpdate
 
+from uav_torchrl.agents.dqn import q_values
 from uav_torchrl.errors import ConfigError
 from uav_torchrl.modules.hybrid import (
     ActionGrid,
+    FactoredQ,
     ParameterizedDecoder,
     ParameterizedQNetwork,
     RelaxedActionDecoder,
@@ -47,6 +49,33 @@ def test_the_grid_mask_removes_exactly_the_padded_schedules():
     assert mask[0].tolist() == (schedule <= 1).tolist()
     with pytest.raises(ConfigError, match="speed_levels=1 out of range"):
         ActionGrid(3, 20.0, 1.0, speed_levels=1)
+
+
+def test_the_factored_q_is_value_plus_each_centred_advantage_in_grid_order():
+    torch.manual_seed(0)
+    net = FactoredQ(5, [8], moves=3, pairs=4)
+    obs = torch.randn(2, 5)
+    h = net.trunk(obs)
+    v, a_m, a_p = net.value(h), net.move(h), net.pair(h)
+    q = net(obs)
+    assert q.shape == (2, 12)
+    for m in range(3):
+        for p in range(4):  # flat index m * pairs + p, as ActionGrid's
+            hand = v[:, 0] + a_m[:, m] - a_m.mean(-1) + a_p[:, p] - a_p.mean(-1)
+            torch.testing.assert_close(q[:, m * 4 + p], hand)
+    # the flat argmax is the best move with the best pair
+    best = q.argmax(-1)
+    assert (best // 4).tolist() == a_m.argmax(-1).tolist()
+    assert (best % 4).tolist() == a_p.argmax(-1).tolist()
+
+
+@pytest.mark.parametrize("head", ["flat", "dueling", "factored"])
+def test_every_q_head_scores_each_grid_action(head):
+    grid = ActionGrid(3, 20.0, 1.0, speed_levels=3, turn_levels=2)
+    net = q_values(7, [16, 16], grid, head, "relu", "cpu")
+    assert net(torch.randn(5, 7)).shape == (5, grid.n)
+    with pytest.raises(ConfigError, match=r"q_head='branching'.*flat.*dueling.*factored"):
+        q_values(7, [16], grid, "branching", "relu", "cpu")
 
 
 def test_relaxed_decoding_scales_the_move_and_takes_the_argmax_of_existing_sensors():

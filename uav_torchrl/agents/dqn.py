@@ -16,16 +16,39 @@ from torch import Tensor
 from torchrl.data import Categorical
 from torchrl.envs import EnvBase
 from torchrl.modules import EGreedyModule, QValueModule
+from torchrl.modules.models import DuelingMlpDQNet
 from torchrl.objectives import DQNLoss, ValueEstimators
 
 from uav_torchrl.agents.offpolicy import OffPolicyAgent, exploration_schedule
 from uav_torchrl.envs import keys as K
-from uav_torchrl.errors import check_bool, check_number, config_scope
-from uav_torchrl.modules.hybrid import ActionGrid, schedule_structure
-from uav_torchrl.modules.networks import TensorModule, make_mlp
+from uav_torchrl.errors import check_bool, check_choice, check_number, check_widths, config_scope
+from uav_torchrl.modules.hybrid import ActionGrid, FactoredQ, schedule_structure
+from uav_torchrl.modules.networks import TensorModule, activation_class, make_mlp
 
 INDEX = "action_index"  # the flat discrete action (int64 [*B])
 ACTION_MASK = "action_mask"  # which flat actions exist (bool [*B, n])
+Q_HEADS = ("flat", "dueling", "factored")
+
+
+def q_values(obs_dim: int, cells: list[int], grid: ActionGrid, head: str, activation: str,
+             device: str | torch.device) -> torch.nn.Module:  # fmt: skip
+    """``observation -> [*B, grid.n]`` Q-values: ``flat`` (the paper's: one output per grid
+    action), ``dueling`` (TorchRL's ``DuelingMlpDQNet``: a state value plus centred
+    advantages, Wang et al. 2016) or ``factored`` (:class:`FactoredQ`: value + move advantage
+    + (schedule, offload) advantage)."""
+    check_choice("q_head", head, Q_HEADS)
+    if head == "flat":
+        with config_scope("q_cells"):
+            return make_mlp(obs_dim, cells, out_features=grid.n, activation=activation,
+                            device=device)  # fmt: skip
+    cells = check_widths("q_cells", cells)
+    if head == "factored":
+        return FactoredQ(obs_dim, cells, grid.n // grid.pairs, grid.pairs, activation, device)
+    trunk = {"in_features": obs_dim, "num_cells": cells[:-1], "out_features": cells[-1],
+             "activation_class": activation_class(activation)}  # fmt: skip
+    return DuelingMlpDQNet(grid.n, mlp_kwargs_feature=trunk,
+                           mlp_kwargs_output={"in_features": cells[-1], "depth": 0},
+                           device=device)  # fmt: skip
 
 
 class DQN(OffPolicyAgent):
@@ -36,6 +59,8 @@ class DQN(OffPolicyAgent):
         grid: :class:`~uav_torchrl.modules.hybrid.ActionGrid` options (``speed_levels``,
             ``turn_levels``).
         q_cells, activation: the Q-network's hidden widths and activation.
+        q_head: its outputs (:func:`q_values`): ``flat`` (the paper's), ``dueling`` or
+            ``factored``.
         schedule_head, scorer_cells: ``per_sensor`` adds one shared MLP's score of SN ``b`` to
             every action that schedules ``b`` (CADRL's per-sensor head); ``linear``: the paper's
             plain Q-network (:func:`~uav_torchrl.modules.hybrid.schedule_structure`).
@@ -52,6 +77,7 @@ class DQN(OffPolicyAgent):
 
     def __init__(
         self, env: EnvBase, *, grid: dict, q_cells: list[int], activation: str = "relu",
+        q_head: str = "flat",
         schedule_head: str = "linear", scorer_cells: list[int] = (64, 64), exploration: dict,
         double_dqn: bool = True, loss_function: str = "smooth_l1",
         gamma: float = 0.99, lr: float = 1e-3, max_grad_norm: float = 10.0, replay: dict,
@@ -65,9 +91,7 @@ class DQN(OffPolicyAgent):
         with config_scope("grid"):
             self.grid = ActionGrid(cfg.n_max, cfg.max_speed, cfg.max_turn, **grid).to(device)
         obs_dim = env.observation_spec[K.OBSERVATION].shape[-1]
-        with config_scope("q_cells"):
-            q_net = make_mlp(obs_dim, q_cells, out_features=self.grid.n, activation=activation,
-                             device=device)  # fmt: skip
+        q_net = q_values(obs_dim, q_cells, self.grid, q_head, activation, device)
         q_net = schedule_structure(q_net, schedule_head, self.grid.schedule_of(), cfg.n_max,
                                    scorer_cells, device)  # fmt: skip
         self.q_network = TensorDictSequential(

@@ -69,6 +69,38 @@ def schedule_structure(net: nn.Module, schedule_head: str, schedule_of: Tensor, 
     return SensorScores(net, scorer, schedule_of.to(device))
 
 
+class FactoredQ(nn.Module):
+    """A flat grid's Q-values from three heads on one trunk (``q_head: factored``, after
+    Tavakoli et al.'s action branching with a shared value): ``Q(s, (m, p)) = V(s) + A_m(s) +
+    A_p(s)``, each advantage centred over its own choices, for move ``m`` (``moves`` of them)
+    and ``(schedule, offload)`` pair ``p`` (``pairs``), in the grid's order ``m * pairs + p``.
+
+    Each transition trains the move's and the pair's advantage apart, so one learned speed is
+    shared by every pair (the flat head learns each of its ``moves x pairs`` outputs alone); the
+    greedy action is the best move with the best pair, the same argmax over the flat outputs.
+
+    ``forward(observation [*B, in]) -> [*B, moves * pairs]``.
+    """
+
+    def __init__(self, in_features: int, cells: Sequence[int], moves: int, pairs: int,
+                 activation: str = "relu",
+                 device: torch.device | str | None = None) -> None:  # fmt: skip
+        super().__init__()
+        self.trunk = make_mlp(in_features, cells, activation=activation, device=device)
+        width = list(cells)[-1]
+        self.value = nn.Linear(width, 1, device=device)
+        self.move = nn.Linear(width, moves, device=device)
+        self.pair = nn.Linear(width, pairs, device=device)
+
+    def forward(self, observation: Tensor) -> Tensor:
+        h = self.trunk(observation)
+        move, pair = self.move(h), self.pair(h)
+        move = move - move.mean(-1, keepdim=True)
+        pair = pair - pair.mean(-1, keepdim=True)
+        q = self.value(h).unsqueeze(-1) + move.unsqueeze(-1) + pair.unsqueeze(-2)
+        return q.flatten(-2)
+
+
 class ActionGrid(nn.Module):
     """The paper's DQN action set: ``speed_levels`` speeds evenly in ``[0, v_max]`` x
     ``turn_levels`` turns evenly in ``[-dphi_max, dphi_max]`` x ``N_max + 1`` schedules x 2

@@ -8,6 +8,7 @@ grid:
   speed_levels: 3              # speeds evenly in [0, max_speed] (0, 10, 20 m/s)
   turn_levels: 3               # turns evenly in [-max_turn, max_turn] (-60, 0, 60 degrees); 3 x 3 x (N + 1) x 2 = 378 actions at N = 20
 q_cells: [256, 256]            # hidden widths of the Q-network
+q_head: flat                   # flat (the paper's: one output per action) | dueling (TorchRL's DuelingMlpDQNet: value + centred advantages) | factored (value + move advantage + (schedule, offload) advantage: 9 + 42 outputs)
 activation: relu
 schedule_head: per_sensor      # per_sensor (one MLP shared by the SNs adds a score per scheduled SN, as CADRL's default actor) | linear (the paper's plain network)
 scorer_cells: [64, 64]         # hidden widths of the per-sensor scorer
