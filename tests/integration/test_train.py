@@ -151,7 +151,7 @@ def test_cli_with_wandb_offline_and_sigterm_then_resume_from_the_run_dir_alone(t
     proc = subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             cwd=tmp_path)  # fmt: skip
     ckpt = run_dir / "checkpoints" / "last.pt"
-    deadline = time.time() + 120
+    deadline = time.time() + 400  # loaded CI cores: the first checkpoint can take minutes
     while not ckpt.exists() and time.time() < deadline:
         time.sleep(0.2)
     proc.send_signal(signal.SIGTERM)
@@ -282,6 +282,8 @@ def test_resume_reads_keys_a_checkpoint_predates_with_their_old_values(tmp_path)
     ]
     now["agent"]["actor"]["schedule_head"] = "linear"  # the override that resumes such a run
     assert config_mismatch(old, now, RESUMABLE, ABSENT) == []
+    # a DQN checkpoint from before agent.q_head resumes as the flat head it was trained with
+    assert config_mismatch({"agent": {}}, {"agent": {"q_head": "flat"}}, RESUMABLE, ABSENT) == []
     with pytest.raises(ValueError, match=r"trainer.stagger=1 is not a boolean: allowed true or"):
         run(tmp_path, "trainer.stagger=1")
     with pytest.raises(ValueError, match=r"trainer.compile_policy='yes' is not a boolean"):

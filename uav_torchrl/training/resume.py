@@ -39,6 +39,7 @@ ABSENT = {
     "trainer.workers": 2,
     "agent.actor.schedule_head": "linear",
     "agent.actor.scorer_cells": [64, 64],
+    "agent.q_head": "flat",  # DQN's
 }
 _MISSING = object()
 
