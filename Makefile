@@ -3,6 +3,7 @@ PYTHON ?= python3.11
 VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
+TEST_WORKERS ?= auto  # pytest-xdist processes for make test (auto: one per core; 0: in this process)
 
 .PHONY: install test test-slow lint format bench bench-meta train baselines figures clean
 
@@ -13,8 +14,8 @@ $(STAMP): pyproject.toml
 
 install: $(STAMP)  ## .venv with the pinned stack and the package (editable)
 
-test: install  ## fast test suite (what CI runs)
-	$(PY) -m pytest -q
+test: install  ## fast test suite (what CI runs), one file per worker process
+	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadfile
 
 test-slow: install  ## learning tests (minutes)
 	$(PY) -m pytest -q -m slow

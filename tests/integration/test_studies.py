@@ -198,7 +198,7 @@ def test_slurms_warning_signal_sigusr2_checkpoints_and_stops_a_run(tmp_path):
             "trainer.total_frames=40000", "hydra.run.dir=run"]  # fmt: skip
     proc = subprocess.Popen(args, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
     ckpt = tmp_path / "run" / "checkpoints" / "last.pt"
-    deadline = time.time() + 120
+    deadline = time.time() + 400  # loaded CI cores: the first checkpoint can take minutes
     while not ckpt.exists() and time.time() < deadline:
         time.sleep(0.2)
     proc.send_signal(signal.SIGUSR2)
