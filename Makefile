@@ -14,8 +14,8 @@ $(STAMP): pyproject.toml
 
 install: $(STAMP)  ## .venv with the pinned stack and the package (editable)
 
-test: install  ## fast test suite (what CI runs), one file per worker process
-	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadfile
+test: install  ## fast test suite (what CI runs), one file per worker process, one torch thread each
+	OMP_NUM_THREADS=1 $(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadfile
 
 test-slow: install  ## learning tests (minutes)
 	$(PY) -m pytest -q -m slow
