@@ -45,7 +45,9 @@ HARD = ["agent/target=hard", "agent.target.value_network_update_interval=399"]
 
 
 @pytest.mark.parametrize(
-    ("agent", "extra"), [(a, []) for a in sorted(NETS)] + [("dqn", HARD)], ids=str
+    ("agent", "extra"),
+    [(a, []) for a in sorted(NETS)] + [("dqn", HARD), ("ddpg", ["agent.discrete=gumbel"])],
+    ids=str,
 )
 def test_each_agent_trains_the_smoke_budget_and_resumes_exactly(tmp_path, agent, extra):
     report = run(tmp_path, agent, *extra, name="full").run()
@@ -99,6 +101,18 @@ def test_the_evaluate_entry_point_runs_an_off_policy_checkpoint(tmp_path):
 def test_bad_off_policy_values_name_their_field(tmp_path, override, field):
     with pytest.raises(ConfigError, match=rf"^{field}="):
         run(tmp_path, "dqn", override)
+
+
+@pytest.mark.parametrize(
+    ("override", "match"),
+    [
+        ("agent.discrete=softmax", r"^agent\.discrete='softmax'.*argmax.*gumbel"),
+        ("agent.discrete=gumbel agent.temperature=0", r"^agent\.temperature=0"),
+    ],
+)
+def test_bad_ddpg_encodings_name_their_field(tmp_path, override, match):
+    with pytest.raises(ConfigError, match=match):
+        run(tmp_path, "ddpg", *override.split())
 
 
 def test_dqn_trains_with_the_factored_q_head(tmp_path):

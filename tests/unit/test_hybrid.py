@@ -7,6 +7,7 @@ import pytest
 import torch
 from tensordict import TensorDict
 from torch import nn
+from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl.objectives import SoftUpdate
 
 from uav_torchrl.agents.dqn import q_values
@@ -14,6 +15,7 @@ from uav_torchrl.errors import ConfigError
 from uav_torchrl.modules.hybrid import (
     ActionGrid,
     FactoredQ,
+    GumbelOneHot,
     ParameterizedDecoder,
     ParameterizedQNetwork,
     RelaxedActionDecoder,
@@ -89,6 +91,37 @@ def test_relaxed_decoding_scales_the_move_and_takes_the_argmax_of_existing_senso
     move, _, offload = decoder(torch.tensor([[1.0, -1.0, 0, 0, 0, 0, -0.5, 0.5]]),
                                torch.ones(1, 4, dtype=torch.bool))  # fmt: skip
     assert move.tolist() == [[20.0, -1.0]] and offload.item() == 1
+
+
+def test_gumbel_one_hots_sample_existing_choices_with_the_soft_samples_gradient():
+    one_hot = GumbelOneHot(max_sensors=3, temperature=0.5)
+    mask = torch.tensor([True, True, True, False]).expand(2000, 4)
+    logits = torch.tensor([0.0, 1.0, 2.0, 9.0, 0.0, 1.0]).repeat(2000, 1).requires_grad_()
+    move = torch.full((2000, 2), 0.3)
+    torch.manual_seed(0)
+    out = one_hot(move, logits, mask)
+    assert out.shape == (2000, 8) and (out[:, :2] == 0.3).all()
+    schedule, offload = out[:, 2:6], out[:, 6:]
+    assert ((schedule == 0) | (schedule == 1)).all() and (schedule.sum(-1) == 1).all()
+    assert (offload.sum(-1) == 1).all() and (schedule[:, 3] == 0).all()  # SN 3 is padded
+    # the Gumbel-max sample of each group follows its softmax
+    freq = schedule.mean(0)[:3]
+    torch.testing.assert_close(freq, torch.softmax(logits[0, :3].detach(), -1), atol=0.03, rtol=0)
+    # straight-through: the gradient is the tempered soft sample's
+    weights = torch.arange(8.0)
+    (out * weights).sum().backward()
+    torch.manual_seed(0)
+    soft_logits = logits.detach().clone().requires_grad_()
+    noise = [-torch.empty(2000, n).exponential_().log() for n in (4, 2)]  # F.gumbel_softmax's
+    soft_sched = torch.softmax((soft_logits[:, :4].masked_fill(~mask, -math.inf) + noise[0])
+                               / 0.5, -1)  # fmt: skip
+    soft_off = torch.softmax((soft_logits[:, 4:] + noise[1]) / 0.5, -1)
+    ((soft_sched * weights[2:6]).sum() + (soft_off * weights[6:]).sum()).backward()
+    assert logits.grad.abs().sum() > 0
+    torch.testing.assert_close(logits.grad, soft_logits.grad)
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        det = one_hot(move[:1], logits[:1].detach(), mask[:1])
+    assert det[0, 2:].tolist() == [0, 0, 1, 0, 0, 1]  # argmax of existing SNs, of the offloads
 
 
 def test_parameterized_decoding_flies_the_chosen_pairs_parameters():

@@ -4,6 +4,11 @@ a score per offload value) that :class:`~uav_torchrl.modules.hybrid.RelaxedActio
 into the env's action by argmax; the critic scores (state, relaxed vector). TorchRL's
 ``DDPGLoss`` (target actor and critic), ``AdditiveGaussianModule`` exploration annealed over
 frames, a soft or hard target update.
+
+``discrete: gumbel`` (beyond the paper) replaces the scores by one-hot samples of a
+Gumbel-softmax with a straight-through gradient
+(:class:`~uav_torchrl.modules.hybrid.GumbelOneHot`): the critic then scores the action the env
+gets, and the Gaussian noise goes on the move only.
 """
 
 from __future__ import annotations
@@ -19,11 +24,18 @@ from torchrl.objectives import DDPGLoss, ValueEstimators
 
 from uav_torchrl.agents.offpolicy import OffPolicyAgent, exploration_schedule, gaussian_noise
 from uav_torchrl.envs import keys as K
-from uav_torchrl.errors import check_number, config_scope
-from uav_torchrl.modules.hybrid import RelaxedActionDecoder, schedule_structure
+from uav_torchrl.errors import check_choice, check_number, config_scope
+from uav_torchrl.modules.hybrid import (
+    GumbelOneHot,
+    MoveAndLogits,
+    RelaxedActionDecoder,
+    schedule_structure,
+)
 from uav_torchrl.modules.networks import TensorModule, make_mlp
 
 RELAXED = "relaxed_action"  # the actor's vector in [-1, 1] (float [*B, 2 + (N_max + 1) + 2])
+MOVE_UNIT = "move_unit"  # discrete: gumbel: the actor's move in [-1, 1] (float [*B, 2])
+LOGITS = "discrete_logits"  # discrete: gumbel: schedule and offload logits (float [*B, N_max + 3])
 
 
 class TanhMLP(nn.Module):
@@ -60,6 +72,9 @@ class DDPG(OffPolicyAgent):
         exploration: Gaussian noise on the relaxed vector, its scale annealed linearly from
             ``eps_init`` to ``eps_end`` over ``annealing_frames`` (the vector is clipped to
             ``[-1, 1]`` after the noise).
+        discrete: ``argmax`` (the paper's: the critic scores the relaxed scores, the env gets
+            their argmax) | ``gumbel`` (straight-through Gumbel-softmax one-hots, the noise on
+            the move only). temperature: the Gumbel-softmax's.
         gamma: discount. actor_lr, critic_lr, max_grad_norm: Adam and gradient clipping.
         replay: :meth:`OffPolicyAgent._setup_replay`'s options.
         target: builds the target-network updater from the loss (``agent/target``).
@@ -71,7 +86,8 @@ class DDPG(OffPolicyAgent):
     def __init__(
         self, env: EnvBase, *, actor_cells: list[int], critic_cells: list[int],
         activation: str = "relu", schedule_head: str = "linear",
-        scorer_cells: list[int] = (64, 64), exploration: dict, gamma: float = 0.99,
+        scorer_cells: list[int] = (64, 64), exploration: dict, discrete: str = "argmax",
+        temperature: float = 1.0, gamma: float = 0.99,
         actor_lr: float = 1e-4, critic_lr: float = 1e-3, max_grad_norm: float = 10.0,
         replay: dict, target: Callable[..., object], device: str | torch.device = "cpu",
     ) -> None:  # fmt: skip
@@ -79,27 +95,41 @@ class DDPG(OffPolicyAgent):
         check_number("gamma", gamma, 0.0, 1.0)
         for name, lr in (("actor_lr", actor_lr), ("critic_lr", critic_lr)):
             check_number(name, lr, 0.0, low_open=True, high_open=True)
+        check_choice("discrete", discrete, ("argmax", "gumbel"))
         cfg = env.config
         decoder = RelaxedActionDecoder(cfg.n_max, cfg.max_speed, cfg.max_turn)
         obs_dim, size = env.observation_spec[K.OBSERVATION].shape[-1], decoder.size
         with config_scope("actor_cells"):
             mlp = make_mlp(obs_dim, actor_cells, out_features=size, activation=activation,
                            device=device)  # fmt: skip
-        actor_net = TanhMLP(schedule_structure(mlp, schedule_head, decoder.schedule_of(),
-                                               cfg.n_max, scorer_cells, device))  # fmt: skip
+        structured = schedule_structure(mlp, schedule_head, decoder.schedule_of(), cfg.n_max,
+                                        scorer_cells, device)  # fmt: skip
         with config_scope("critic_cells"):
             critic_net = StateActionMLP(make_mlp(obs_dim + size, critic_cells, out_features=1,
                                                  activation=activation, device=device))  # fmt: skip
-        self.actor_network = TensorModule(actor_net, in_keys=[K.OBSERVATION], out_keys=[RELAXED])
         self.value_network = TensorModule(critic_net, in_keys=[K.OBSERVATION, RELAXED],
                                           out_keys=["state_action_value"])  # fmt: skip
         with config_scope("exploration"):
             s = exploration_schedule(**exploration)
-        self.noise = gaussian_noise(size, RELAXED, s, device)
-        self.exploration = (self.noise,)
         decode = TensorModule(decoder, in_keys=[RELAXED, K.SCHEDULE_MASK],
                               out_keys=[K.MOVE, K.SCHEDULE, K.OFFLOAD])  # fmt: skip
-        policy = TensorDictSequential(self.actor_network, self.noise, decode)
+        if discrete == "argmax":
+            actor_net = TanhMLP(structured)
+            self.actor_network = TensorModule(actor_net, in_keys=[K.OBSERVATION],
+                                              out_keys=[RELAXED])  # fmt: skip
+            self.noise = gaussian_noise(size, RELAXED, s, device)
+            policy = TensorDictSequential(self.actor_network, self.noise, decode)
+        else:  # the loss's actor samples the one-hots too; the buffer keeps the masks for it
+            actor_net = MoveAndLogits(structured)
+            head = TensorModule(actor_net, in_keys=[K.OBSERVATION], out_keys=[MOVE_UNIT, LOGITS])
+            one_hot = TensorModule(GumbelOneHot(cfg.n_max, temperature),
+                                   in_keys=[MOVE_UNIT, LOGITS, K.SCHEDULE_MASK],
+                                   out_keys=[RELAXED])  # fmt: skip
+            self.actor_network = TensorDictSequential(head, one_hot)
+            self.noise = gaussian_noise(2, MOVE_UNIT, s, device)
+            policy = TensorDictSequential(head, self.noise, one_hot, decode)
+            self.buffer_keys = (RELAXED, K.SCHEDULE_MASK, ("next", K.SCHEDULE_MASK))
+        self.exploration = (self.noise,)
         self.loss = DDPGLoss(self.actor_network, self.value_network, delay_actor=True,
                              delay_value=True)  # fmt: skip
         self.loss.make_value_estimator(ValueEstimators.TD0, gamma=gamma)

@@ -15,6 +15,8 @@ from collections.abc import Sequence
 
 import torch
 import torch.nn.functional as F
+from tensordict.nn import InteractionType
+from tensordict.nn.probabilistic import interaction_type
 from torch import Tensor, nn
 
 from uav_torchrl.errors import check_choice, check_number, check_widths
@@ -167,6 +169,47 @@ class RelaxedActionDecoder(nn.Module):
         move = scale_move(relaxed[..., :2], self.max_speed, self.max_turn)
         scores = relaxed[..., 2 : 2 + self.schedules].masked_fill(~schedule_mask, -math.inf)
         return move, scores.argmax(-1), relaxed[..., -2:].argmax(-1)
+
+
+class MoveAndLogits(nn.Module):
+    """DDPG's actor with ``discrete: gumbel``: ``net(observation) [*B, 2 + n]`` split into the
+    move in ``[-1, 1]^2`` (tanh) and the ``n`` raw logits of the discrete choices."""
+
+    def __init__(self, net: nn.Module) -> None:
+        super().__init__()
+        self.net = net
+
+    def forward(self, observation: Tensor) -> tuple[Tensor, Tensor]:
+        out = self.net(observation)
+        return torch.tanh(out[..., :2]), out[..., 2:]
+
+
+class GumbelOneHot(nn.Module):
+    """DDPG's discrete choices as one-hot vectors (``discrete: gumbel``), after MADDPG's
+    discrete actors (Lowe et al. 2017): a hard one-hot sample of each group's Gumbel-softmax
+    (Jang et al. 2017) whose gradient is the soft sample's (straight-through), so the critic
+    scores ``(state, move, one-hot schedule, one-hot offload)``, the action the env gets, and the
+    actor's gradient reaches the logits; padded SNs are masked out. Under
+    ``ExplorationType.DETERMINISTIC`` (evaluation) each group is the one-hot of its argmax.
+
+    ``forward(move [*B, 2], logits [*B, (N_max + 1) + 2], schedule_mask [*B, N_max + 1]) ->
+    [*B, 2 + (N_max + 1) + 2]``, :class:`RelaxedActionDecoder`'s layout (its argmax decodes it).
+    """
+
+    def __init__(self, max_sensors: int, temperature: float = 1.0) -> None:
+        super().__init__()
+        check_number("temperature", temperature, 0.0, low_open=True, high_open=True)
+        self.schedules, self.temperature = max_sensors + 1, temperature
+
+    def forward(self, move: Tensor, logits: Tensor, schedule_mask: Tensor) -> Tensor:
+        schedule = logits[..., : self.schedules].masked_fill(~schedule_mask, -math.inf)
+        groups = [self._one_hot(schedule), self._one_hot(logits[..., self.schedules :])]
+        return torch.cat([move, *groups], -1)
+
+    def _one_hot(self, logits: Tensor) -> Tensor:
+        if interaction_type() in (InteractionType.DETERMINISTIC, InteractionType.MODE):
+            return F.one_hot(logits.argmax(-1), logits.shape[-1]).to(logits.dtype)
+        return F.gumbel_softmax(logits, tau=self.temperature, hard=True)
 
 
 class ParameterizedDecoder(nn.Module):

@@ -40,6 +40,8 @@ ABSENT = {
     "agent.actor.schedule_head": "linear",
     "agent.actor.scorer_cells": [64, 64],
     "agent.q_head": "flat",  # DQN's
+    "agent.discrete": "argmax",  # DDPG's
+    "agent.temperature": 1.0,
 }
 _MISSING = object()
 

@@ -13,6 +13,8 @@ exploration:                   # Gaussian noise on the relaxed vector (in [-1, 1
   eps_init: 1.0
   eps_end: 0.1
   annealing_frames: 100000
+discrete: argmax               # argmax (the paper's: the critic scores the relaxed scores, the env gets their argmax) | gumbel (straight-through Gumbel-softmax one-hots: the critic scores the action taken)
+temperature: 1.0               # the Gumbel-softmax's (discrete: gumbel)
 gamma: 0.99                    # discount
 actor_lr: 1.0e-4               # Adam learning rates
 critic_lr: 1.0e-3
