@@ -25,12 +25,7 @@ from torchrl.objectives import DDPGLoss, ValueEstimators
 from uav_torchrl.agents.offpolicy import OffPolicyAgent, exploration_schedule, gaussian_noise
 from uav_torchrl.envs import keys as K
 from uav_torchrl.errors import check_choice, check_number, config_scope
-from uav_torchrl.modules.hybrid import (
-    GumbelOneHot,
-    MoveAndLogits,
-    RelaxedActionDecoder,
-    schedule_structure,
-)
+from uav_torchrl.modules.hybrid import GumbelOneHot, RelaxedActionDecoder, schedule_structure
 from uav_torchrl.modules.networks import TensorModule, make_mlp
 
 RELAXED = "relaxed_action"  # the actor's vector in [-1, 1] (float [*B, 2 + (N_max + 1) + 2])
@@ -47,6 +42,19 @@ class TanhMLP(nn.Module):
 
     def forward(self, x: Tensor) -> Tensor:
         return torch.tanh(self.net(x))
+
+
+class MoveAndLogits(nn.Module):
+    """``discrete: gumbel``'s actor: ``net(observation) [*B, 2 + n]`` split into the move in
+    ``[-1, 1]^2`` (tanh) and the ``n`` raw logits of the discrete choices."""
+
+    def __init__(self, net: nn.Module) -> None:
+        super().__init__()
+        self.net = net
+
+    def forward(self, observation: Tensor) -> tuple[Tensor, Tensor]:
+        out = self.net(observation)
+        return torch.tanh(out[..., :2]), out[..., 2:]
 
 
 class StateActionMLP(nn.Module):

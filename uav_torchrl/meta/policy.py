@@ -13,11 +13,11 @@ from __future__ import annotations
 import torch
 import torch.distributions as D
 from tensordict import NestedKey, TensorDict, TensorDictBase
-from tensordict.nn import InteractionType, TensorDictModuleBase
-from tensordict.nn.probabilistic import interaction_type
+from tensordict.nn import TensorDictModuleBase
 from torch import Tensor, nn
 from torch.func import functional_call
 
+from uav_torchrl.modules.networks import sampling
 from uav_torchrl.objectives.heads import head_log_probs
 
 
@@ -117,9 +117,6 @@ class TaskPolicy(TensorDictModuleBase):
                              f"the {tasks} tasks")  # fmt: skip
         rows = tensordict.select(*self.in_keys).reshape(tasks, n // tasks)
         dist = self.task_actor.dist(self._params, rows)
-        if interaction_type() in (None, InteractionType.RANDOM):
-            sample = dist.sample()
-        else:
-            sample = dist.deterministic_sample
+        sample = dist.sample() if sampling() else dist.deterministic_sample
         out = sample.update(dist.log_prob(sample))
         return tensordict.update(out.reshape(n))

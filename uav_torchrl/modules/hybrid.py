@@ -15,12 +15,10 @@ from collections.abc import Sequence
 
 import torch
 import torch.nn.functional as F
-from tensordict.nn import InteractionType
-from tensordict.nn.probabilistic import interaction_type
 from torch import Tensor, nn
 
 from uav_torchrl.errors import check_choice, check_number, check_widths
-from uav_torchrl.modules.networks import make_mlp
+from uav_torchrl.modules.networks import make_mlp, sampling
 from uav_torchrl.modules.sensors import SensorScorer
 
 
@@ -171,26 +169,14 @@ class RelaxedActionDecoder(nn.Module):
         return move, scores.argmax(-1), relaxed[..., -2:].argmax(-1)
 
 
-class MoveAndLogits(nn.Module):
-    """DDPG's actor with ``discrete: gumbel``: ``net(observation) [*B, 2 + n]`` split into the
-    move in ``[-1, 1]^2`` (tanh) and the ``n`` raw logits of the discrete choices."""
-
-    def __init__(self, net: nn.Module) -> None:
-        super().__init__()
-        self.net = net
-
-    def forward(self, observation: Tensor) -> tuple[Tensor, Tensor]:
-        out = self.net(observation)
-        return torch.tanh(out[..., :2]), out[..., 2:]
-
-
 class GumbelOneHot(nn.Module):
     """DDPG's discrete choices as one-hot vectors (``discrete: gumbel``), after MADDPG's
     discrete actors (Lowe et al. 2017): a hard one-hot sample of each group's Gumbel-softmax
     (Jang et al. 2017) whose gradient is the soft sample's (straight-through), so the critic
     scores ``(state, move, one-hot schedule, one-hot offload)``, the action the env gets, and the
     actor's gradient reaches the logits; padded SNs are masked out. Under
-    ``ExplorationType.DETERMINISTIC`` (evaluation) each group is the one-hot of its argmax.
+    ``ExplorationType.DETERMINISTIC`` (evaluation; :func:`~uav_torchrl.modules.networks.sampling`)
+    each group is the one-hot of its argmax.
 
     ``forward(move [*B, 2], logits [*B, (N_max + 1) + 2], schedule_mask [*B, N_max + 1]) ->
     [*B, 2 + (N_max + 1) + 2]``, :class:`RelaxedActionDecoder`'s layout (its argmax decodes it).
@@ -207,9 +193,9 @@ class GumbelOneHot(nn.Module):
         return torch.cat([move, *groups], -1)
 
     def _one_hot(self, logits: Tensor) -> Tensor:
-        if interaction_type() in (InteractionType.DETERMINISTIC, InteractionType.MODE):
-            return F.one_hot(logits.argmax(-1), logits.shape[-1]).to(logits.dtype)
-        return F.gumbel_softmax(logits, tau=self.temperature, hard=True)
+        if sampling():
+            return F.gumbel_softmax(logits, tau=self.temperature, hard=True)
+        return F.one_hot(logits.argmax(-1), logits.shape[-1]).to(logits.dtype)
 
 
 class ParameterizedDecoder(nn.Module):

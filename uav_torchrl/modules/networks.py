@@ -14,7 +14,8 @@ from typing import Literal
 
 import torch
 from tensordict import NestedKey
-from tensordict.nn import TensorDictModule
+from tensordict.nn import InteractionType, TensorDictModule
+from tensordict.nn.probabilistic import interaction_type
 from torch import Tensor, nn
 from torch.nn import functional as F
 from torchrl.modules import MLP
@@ -29,6 +30,13 @@ ScaleType = Literal["param", "state"]
 # and centred in the continuous box (Andrychowicz et al. 2021, "What matters in on-policy RL").
 _HEAD_GAIN = 0.01
 _MIN_SCALE = 1e-4
+
+
+def sampling() -> bool:
+    """Whether a stochastic module should sample now: under no interaction type or
+    ``RANDOM`` (training, collection); ``DETERMINISTIC``, ``MODE`` or ``MEAN`` (evaluation) ask
+    for its deterministic action."""
+    return interaction_type() in (None, InteractionType.RANDOM)
 
 
 def activation_class(name: str) -> type[nn.Module]:
