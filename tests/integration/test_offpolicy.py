@@ -42,11 +42,12 @@ def rows(path):
 # a hard target update copies after every 400th update: at 400, the first one after the resume
 # at 250 updates (its counter is in the checkpoint)
 HARD = ["agent/target=hard", "agent.target.value_network_update_interval=399"]
+GUMBEL = ["agent.discrete=gumbel", "agent.critic_schedule_head=per_sensor"]
 
 
 @pytest.mark.parametrize(
     ("agent", "extra"),
-    [(a, []) for a in sorted(NETS)] + [("dqn", HARD), ("ddpg", ["agent.discrete=gumbel"])],
+    [(a, []) for a in sorted(NETS)] + [("dqn", HARD), ("ddpg", GUMBEL)],
     ids=str,
 )
 def test_each_agent_trains_the_smoke_budget_and_resumes_exactly(tmp_path, agent, extra):
@@ -108,6 +109,7 @@ def test_bad_off_policy_values_name_their_field(tmp_path, override, field):
     [
         ("agent.discrete=softmax", r"^agent\.discrete='softmax'.*argmax.*gumbel"),
         ("agent.discrete=gumbel agent.temperature=0", r"^agent\.temperature=0"),
+        ("agent.critic_schedule_head=joint", r"^agent\.critic_schedule_head='joint'.*per_sensor"),
     ],
 )
 def test_bad_ddpg_encodings_name_their_field(tmp_path, override, match):

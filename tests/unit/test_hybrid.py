@@ -10,6 +10,7 @@ from torch import nn
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl.objectives import SoftUpdate
 
+from uav_torchrl.agents.ddpg import StateActionMLP
 from uav_torchrl.agents.dqn import q_values
 from uav_torchrl.errors import ConfigError
 from uav_torchrl.modules.hybrid import (
@@ -227,6 +228,23 @@ def test_sensor_scores_reach_exactly_the_outputs_that_schedule_their_sensor():
     assert schedule_structure(zero, "linear", grid.schedule_of(), 2) is zero
     with pytest.raises(ConfigError, match="schedule_head='joint' is unknown"):
         schedule_structure(zero, "joint", grid.schedule_of(), 2)
+
+
+def test_the_per_sensor_critic_adds_the_score_of_the_scheduled_sensor():
+    class Scorer(nn.Module):
+        def forward(self, observation):
+            return torch.tensor([10.0, 20.0]).expand(observation.shape[0], 2)
+
+    zero = nn.Linear(3 + 7, 1)
+    nn.init.zeros_(zero.weight), nn.init.constant_(zero.bias, -1.0)
+    critic = StateActionMLP(zero, Scorer(), first=3)  # move 2, schedules 0..2, offloads 2
+    one_hots = torch.tensor([
+        [0.5, 0.5, 1, 0, 0, 1, 0],  # schedule 0: nothing added
+        [0.5, 0.5, 0, 1, 0, 1, 0],  # SN 1
+        [0.5, 0.5, 0, 0, 1, 0, 1],  # SN 2
+    ])  # fmt: skip
+    assert critic(torch.zeros(3, 3), one_hots).squeeze(-1).tolist() == [-1.0, 9.0, 19.0]
+    assert StateActionMLP(zero)(torch.zeros(3, 3), one_hots).squeeze(-1).tolist() == [-1.0] * 3
 
 
 def test_n_step_transitions_sum_rewards_and_end_at_the_episode_end():

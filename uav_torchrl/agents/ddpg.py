@@ -24,9 +24,10 @@ from torchrl.objectives import DDPGLoss, ValueEstimators
 
 from uav_torchrl.agents.offpolicy import OffPolicyAgent, exploration_schedule, gaussian_noise
 from uav_torchrl.envs import keys as K
-from uav_torchrl.errors import check_choice, check_number, config_scope
+from uav_torchrl.errors import check_choice, check_number, check_widths, config_scope
 from uav_torchrl.modules.hybrid import GumbelOneHot, RelaxedActionDecoder, schedule_structure
 from uav_torchrl.modules.networks import TensorModule, make_mlp
+from uav_torchrl.modules.sensors import SensorScorer
 
 RELAXED = "relaxed_action"  # the actor's vector in [-1, 1] (float [*B, 2 + (N_max + 1) + 2])
 MOVE_UNIT = "move_unit"  # discrete: gumbel: the actor's move in [-1, 1] (float [*B, 2])
@@ -58,14 +59,22 @@ class MoveAndLogits(nn.Module):
 
 
 class StateActionMLP(nn.Module):
-    """``Q(s, a)`` of an MLP on the concatenation."""
+    """``Q(s, a)`` of an MLP on the concatenation; with a ``scorer``
+    (``critic_schedule_head: per_sensor``) plus ``sum_b a_b g_b(s)``, the action's schedule
+    entries of SNs ``1..N`` (``a[..., first : first + N]``, one-hot under ``discrete: gumbel``)
+    weighting one shared MLP's score of each SN (:class:`~uav_torchrl.modules.SensorScorer`)."""
 
-    def __init__(self, net: nn.Module) -> None:
+    def __init__(self, net: nn.Module, scorer: nn.Module | None = None, first: int = 0) -> None:
         super().__init__()
-        self.net = net
+        self.net, self.scorer, self.first = net, scorer, first
 
     def forward(self, observation: Tensor, action: Tensor) -> Tensor:
-        return self.net(torch.cat([observation, action], -1))
+        q = self.net(torch.cat([observation, action], -1))
+        if self.scorer is None:
+            return q
+        scores = self.scorer(observation)  # [*B, N_max]
+        chosen = action[..., self.first : self.first + scores.shape[-1]]
+        return q + (chosen * scores).sum(-1, keepdim=True)
 
 
 class DDPG(OffPolicyAgent):
@@ -77,6 +86,9 @@ class DDPG(OffPolicyAgent):
         schedule_head, scorer_cells: ``per_sensor`` adds one shared MLP's score of SN ``b`` to
             the actor's score of schedule ``b`` (before the tanh); ``linear``: the paper's
             plain actor (:func:`~uav_torchrl.modules.hybrid.schedule_structure`).
+        critic_schedule_head: ``per_sensor`` adds to ``Q(s, a)`` the score of each SN weighted by
+            its schedule entry of ``a`` (:class:`StateActionMLP`; meant for ``discrete:
+            gumbel``, whose entries are the one-hot schedule); ``linear``: the paper's critic.
         exploration: Gaussian noise on the relaxed vector, its scale annealed linearly from
             ``eps_init`` to ``eps_end`` over ``annealing_frames`` (the vector is clipped to
             ``[-1, 1]`` after the noise).
@@ -94,7 +106,8 @@ class DDPG(OffPolicyAgent):
     def __init__(
         self, env: EnvBase, *, actor_cells: list[int], critic_cells: list[int],
         activation: str = "relu", schedule_head: str = "linear",
-        scorer_cells: list[int] = (64, 64), exploration: dict, discrete: str = "argmax",
+        scorer_cells: list[int] = (64, 64), critic_schedule_head: str = "linear",
+        exploration: dict, discrete: str = "argmax",
         temperature: float = 1.0, gamma: float = 0.99,
         actor_lr: float = 1e-4, critic_lr: float = 1e-3, max_grad_norm: float = 10.0,
         replay: dict, target: Callable[..., object], device: str | torch.device = "cpu",
@@ -112,9 +125,14 @@ class DDPG(OffPolicyAgent):
                            device=device)  # fmt: skip
         structured = schedule_structure(mlp, schedule_head, decoder.schedule_of(), cfg.n_max,
                                         scorer_cells, device)  # fmt: skip
+        check_choice("critic_schedule_head", critic_schedule_head, ("per_sensor", "linear"))
+        scorer = None
+        if critic_schedule_head == "per_sensor":
+            scorer = SensorScorer(cfg.n_max, check_widths("scorer_cells", scorer_cells)).to(device)
         with config_scope("critic_cells"):
-            critic_net = StateActionMLP(make_mlp(obs_dim + size, critic_cells, out_features=1,
-                                                 activation=activation, device=device))  # fmt: skip
+            critic_mlp = make_mlp(obs_dim + size, critic_cells, out_features=1,
+                                  activation=activation, device=device)  # fmt: skip
+        critic_net = StateActionMLP(critic_mlp, scorer, first=3)  # entry 2 scores schedule 0
         self.value_network = TensorModule(critic_net, in_keys=[K.OBSERVATION, RELAXED],
                                           out_keys=["state_action_value"])  # fmt: skip
         with config_scope("exploration"):

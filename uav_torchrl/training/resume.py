@@ -42,6 +42,7 @@ ABSENT = {
     "agent.q_head": "flat",  # DQN's
     "agent.discrete": "argmax",  # DDPG's
     "agent.temperature": 1.0,
+    "agent.critic_schedule_head": "linear",
 }
 _MISSING = object()
 
