@@ -1,4 +1,5 @@
-"""Learning test (``make test-slow``): the make-train budget beats the heuristic and random."""
+"""Learning tests (``make test-slow``): the make-train budget beats the heuristic and random; the
+off-policy baselines that learn the task at their default budget beat random."""
 
 import pytest
 from hydra import compose, initialize_config_dir
@@ -23,6 +24,23 @@ def test_cadrl_default_budget_beats_the_aoi_heuristic_and_random(tmp_path):
         env.set_seed(cfg.seed + 1)  # the episodes of the final evaluation
         baseline = evaluate_policy(env, policy, episodes, env.max_episode_steps)
         assert cost < baseline["cost"]["mean"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("agent", ["dqn", "mpdqn"])
+def test_an_off_policy_baseline_beats_random_at_its_default_budget(tmp_path, agent):
+    # `agent=<name>` alone: 200k frames, 50k updates (15-20 minutes each here); the agents and
+    # encodings that do not learn the task at this budget (P-DQN, DDPG) are in docs/results.md
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        cfg = compose("config", overrides=[f"agent={agent}", "logger=none",
+                                           "trainer.progress=false"])  # fmt: skip
+    experiment = Experiment(cfg, tmp_path, name=agent)
+    cost = experiment.run()["metrics"]["cost"]["mean"]
+    env = experiment.eval_env
+    env.set_seed(cfg.seed + 1)  # the episodes of the final evaluation
+    random = evaluate_policy(env, random_policy(env), cfg.trainer.eval_episodes,
+                             env.max_episode_steps)  # fmt: skip
+    assert cost < random["cost"]["mean"]
 
 
 @pytest.mark.slow

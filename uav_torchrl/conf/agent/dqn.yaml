@@ -18,6 +18,6 @@ exploration:                   # epsilon-greedy, annealed linearly over collecte
   annealing_frames: 100000
 double_dqn: true               # double-DQN target (false: the original max over the target network)
 loss_function: smooth_l1       # smooth_l1 (Huber) | l2
-gamma: 0.99                    # discount
+gamma: 0.95                    # discount (0.99 as CADRL: the flat head stays at random's cost in 200k frames; docs/results.md)
 lr: 1.0e-3                     # Adam learning rate
 max_grad_norm: 10.0            # gradient clipping
