@@ -46,15 +46,23 @@ def load_agent(checkpoint: Path, env_overrides: list[str], device: str,
     agent = instantiate(saved.agent, env=env, device=device, **fresh_networks(saved.agent, payload))
     try:
         agent.load_checkpoint_state(payload["agent"])
-    except (RuntimeError, KeyError) as err:
+    except (RuntimeError, KeyError, ValueError) as err:  # ValueError: TorchRL losses' params
         changed = config_mismatch({"env": OmegaConf.to_container(saved.env)},
                                   {"env": OmegaConf.to_container(env_cfg)},
                                   ignore=("env.kernel",))  # fmt: skip
-        what = "; ".join(changed) or "built for another env"
+        if not changed:  # the run's own config builds other networks: another code version
+            root = err
+            while root.__cause__ is not None:  # tensordict wraps torch's size mismatch
+                root = root.__cause__
+            reason = str(root).splitlines()[0]
+            raise CheckpointError(
+                f"{path} does not fit the agent its own config builds ({reason}): it was "
+                "written by another version of uav_torchrl"
+            ) from err
         raise CheckpointError(
-            f"{path} does not fit this env: the agent was {what} (its networks are sized by "
-            "env.max_sensors, or env.n_sensors when that is null: a checkpoint runs tasks with "
-            "up to that many sensors)"
+            f"{path} does not fit this env: the agent was {'; '.join(changed)} (its networks "
+            "are sized by env.max_sensors, or env.n_sensors when that is null: a checkpoint "
+            "runs tasks with up to that many sensors)"
         ) from err
     return agent, env_cfg, payload
 

@@ -89,6 +89,20 @@ def test_the_evaluate_entry_point_runs_an_off_policy_checkpoint(tmp_path):
     assert json.loads((tmp_path / "ev.json").read_text())["metrics"]["cost"]["n"] == 3
 
 
+def test_a_checkpoint_of_other_networks_is_a_clear_error(tmp_path):
+    from uav_torchrl.evaluate import load_agent
+    from uav_torchrl.training.checkpoint import CheckpointError
+
+    run(tmp_path, "ddpg", "trainer.total_frames=2000").run()
+    path = tmp_path / "run" / "checkpoints" / "last.pt"
+    payload = torch.load(path, weights_only=False)
+    payload["config"]["agent"]["critic_schedule_head"] = "per_sensor"  # other critic widths
+    torch.save(payload, path)
+    with pytest.raises(CheckpointError, match=r"does not fit the agent its own config builds "
+                       r"\(The size of tensor a .*another version of uav_torchrl"):  # fmt: skip
+        load_agent(tmp_path / "run", [], "cpu")
+
+
 @pytest.mark.parametrize(
     ("override", "field"),
     [

@@ -235,16 +235,19 @@ def test_the_per_sensor_critic_adds_the_score_of_the_scheduled_sensor():
         def forward(self, observation):
             return torch.tensor([10.0, 20.0]).expand(observation.shape[0], 2)
 
-    zero = nn.Linear(3 + 7, 1)
-    nn.init.zeros_(zero.weight), nn.init.constant_(zero.bias, -1.0)
-    critic = StateActionMLP(zero, Scorer(), first=3)  # move 2, schedules 0..2, offloads 2
+    class Inputs(nn.Module):  # Q = -1 - the sum of its inputs: shows what reaches the MLP
+        def forward(self, x):
+            return -1.0 - x.sum(-1, keepdim=True)
+
+    critic = StateActionMLP(Inputs(), Scorer(), slice(2, 5))  # move 2, schedules 0..2, offloads 2
     one_hots = torch.tensor([
         [0.5, 0.5, 1, 0, 0, 1, 0],  # schedule 0: nothing added
         [0.5, 0.5, 0, 1, 0, 1, 0],  # SN 1
         [0.5, 0.5, 0, 0, 1, 0, 1],  # SN 2
     ])  # fmt: skip
-    assert critic(torch.zeros(3, 3), one_hots).squeeze(-1).tolist() == [-1.0, 9.0, 19.0]
-    assert StateActionMLP(zero)(torch.zeros(3, 3), one_hots).squeeze(-1).tolist() == [-1.0] * 3
+    # the MLP sees the observation, the move and the offload (-1 - 2 = -3), not the schedule
+    assert critic(torch.zeros(3, 3), one_hots).squeeze(-1).tolist() == [-3.0, 7.0, 17.0]
+    assert StateActionMLP(Inputs())(torch.zeros(3, 3), one_hots).squeeze(-1).tolist() == [-4.0] * 3
 
 
 def test_n_step_transitions_sum_rewards_and_end_at_the_episode_end():

@@ -59,21 +59,29 @@ class MoveAndLogits(nn.Module):
 
 
 class StateActionMLP(nn.Module):
-    """``Q(s, a)`` of an MLP on the concatenation; with a ``scorer``
-    (``critic_schedule_head: per_sensor``) plus ``sum_b a_b g_b(s)``, the action's schedule
-    entries of SNs ``1..N`` (``a[..., first : first + N]``, one-hot under ``discrete: gumbel``)
-    weighting one shared MLP's score of each SN (:class:`~uav_torchrl.modules.SensorScorer`)."""
+    """``Q(s, a)`` of an MLP on the concatenation.
 
-    def __init__(self, net: nn.Module, scorer: nn.Module | None = None, first: int = 0) -> None:
+    With a ``scorer`` (``critic_schedule_head: per_sensor``) the schedule entries
+    ``a[..., schedules]`` (one-hot under ``discrete: gumbel``) leave the MLP's input, which
+    keeps the move and offload, and enter as ``sum_b a_b g_b(s)``: SN ``b``'s entry weighting
+    one shared MLP's score of SN ``b`` (:class:`~uav_torchrl.modules.SensorScorer`; schedule 0,
+    the first entry, scores 0). The actor's gradient on schedule ``b`` is then ``g_b(s)``
+    exactly, not an MLP's response to a one-hot input.
+    """
+
+    def __init__(self, net: nn.Module, scorer: nn.Module | None = None,
+                 schedules: slice | None = None) -> None:  # fmt: skip
         super().__init__()
-        self.net, self.scorer, self.first = net, scorer, first
+        self.net, self.scorer, self.schedules = net, scorer, schedules
 
     def forward(self, observation: Tensor, action: Tensor) -> Tensor:
-        q = self.net(torch.cat([observation, action], -1))
         if self.scorer is None:
-            return q
-        scores = self.scorer(observation)  # [*B, N_max]
-        chosen = action[..., self.first : self.first + scores.shape[-1]]
+            return self.net(torch.cat([observation, action], -1))
+        start, stop = self.schedules.start, self.schedules.stop
+        rest = torch.cat([action[..., :start], action[..., stop:]], -1)
+        scores = self.scorer(observation)  # [*B, N_max], SNs 1..N
+        chosen = action[..., start + 1 : stop]
+        q = self.net(torch.cat([observation, rest], -1))
         return q + (chosen * scores).sum(-1, keepdim=True)
 
 
@@ -86,9 +94,10 @@ class DDPG(OffPolicyAgent):
         schedule_head, scorer_cells: ``per_sensor`` adds one shared MLP's score of SN ``b`` to
             the actor's score of schedule ``b`` (before the tanh); ``linear``: the paper's
             plain actor (:func:`~uav_torchrl.modules.hybrid.schedule_structure`).
-        critic_schedule_head: ``per_sensor`` adds to ``Q(s, a)`` the score of each SN weighted by
-            its schedule entry of ``a`` (:class:`StateActionMLP`; meant for ``discrete:
-            gumbel``, whose entries are the one-hot schedule); ``linear``: the paper's critic.
+        critic_schedule_head: ``per_sensor``: the schedule enters ``Q(s, a)`` as the score of
+            each SN weighted by its schedule entry of ``a`` (:class:`StateActionMLP`; meant for
+            ``discrete: gumbel``, whose entries are the one-hot schedule); ``linear``: the
+            paper's critic, an MLP of the whole action.
         exploration: Gaussian noise on the relaxed vector, its scale annealed linearly from
             ``eps_init`` to ``eps_end`` over ``annealing_frames`` (the vector is clipped to
             ``[-1, 1]`` after the noise).
@@ -126,13 +135,15 @@ class DDPG(OffPolicyAgent):
         structured = schedule_structure(mlp, schedule_head, decoder.schedule_of(), cfg.n_max,
                                         scorer_cells, device)  # fmt: skip
         check_choice("critic_schedule_head", critic_schedule_head, ("per_sensor", "linear"))
-        scorer = None
+        scorer, schedules, inputs = None, None, obs_dim + size
         if critic_schedule_head == "per_sensor":
             scorer = SensorScorer(cfg.n_max, check_widths("scorer_cells", scorer_cells)).to(device)
+            schedules = slice(2, 2 + decoder.schedules)  # RelaxedActionDecoder's layout
+            inputs -= decoder.schedules
         with config_scope("critic_cells"):
-            critic_mlp = make_mlp(obs_dim + size, critic_cells, out_features=1,
-                                  activation=activation, device=device)  # fmt: skip
-        critic_net = StateActionMLP(critic_mlp, scorer, first=3)  # entry 2 scores schedule 0
+            critic_mlp = make_mlp(inputs, critic_cells, out_features=1, activation=activation,
+                                  device=device)  # fmt: skip
+        critic_net = StateActionMLP(critic_mlp, scorer, schedules)
         self.value_network = TensorModule(critic_net, in_keys=[K.OBSERVATION, RELAXED],
                                           out_keys=["state_action_value"])  # fmt: skip
         with config_scope("exploration"):
