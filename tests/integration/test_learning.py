@@ -27,6 +27,7 @@ def test_cadrl_default_budget_beats_the_aoi_heuristic_and_random(tmp_path):
 
 
 @pytest.mark.slow
+@pytest.mark.filterwarnings("ignore::DeprecationWarning")  # raised inside torch.compile's tracing
 @pytest.mark.parametrize("agent", ["dqn", "mpdqn"])
 def test_an_off_policy_baseline_beats_random_at_its_default_budget(tmp_path, agent):
     # `agent=<name>` alone: 200k frames, 50k updates (15-20 minutes each here); the agents and
