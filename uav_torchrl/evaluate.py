@@ -56,8 +56,8 @@ def load_agent(checkpoint: Path, env_overrides: list[str], device: str,
                 root = root.__cause__
             reason = str(root).splitlines()[0]
             raise CheckpointError(
-                f"{path} does not fit the agent its own config builds ({reason}): it was "
-                "written by another version of uav_torchrl"
+                f"{path} does not fit the agent its own config builds ({reason}): was it "
+                "written by another version of uav_torchrl?"
             ) from err
         raise CheckpointError(
             f"{path} does not fit this env: the agent was {'; '.join(changed)} (its networks "

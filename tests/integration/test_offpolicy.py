@@ -99,7 +99,7 @@ def test_a_checkpoint_of_other_networks_is_a_clear_error(tmp_path):
     payload["config"]["agent"]["critic_schedule_head"] = "per_sensor"  # other critic widths
     torch.save(payload, path)
     with pytest.raises(CheckpointError, match=r"does not fit the agent its own config builds "
-                       r"\(The size of tensor a .*another version of uav_torchrl"):  # fmt: skip
+                       r"\(The size of tensor a .*another version of uav_torchrl\?"):  # fmt: skip
         load_agent(tmp_path / "run", [], "cpu")
 
 
