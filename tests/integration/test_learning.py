@@ -30,7 +30,7 @@ def test_cadrl_default_budget_beats_the_aoi_heuristic_and_random(tmp_path):
 @pytest.mark.filterwarnings("ignore::DeprecationWarning")  # raised inside torch.compile's tracing
 @pytest.mark.parametrize("agent", ["dqn", "mpdqn"])
 def test_an_off_policy_baseline_beats_random_at_its_default_budget(tmp_path, agent):
-    # `agent=<name>` alone: 200k frames, 50k updates (15-20 minutes each here); the agents and
+    # `agent=<name>` alone: 200k frames, 50k updates (14-28 minutes each here); the agents and
     # encodings that do not learn the task at this budget (P-DQN, DDPG) are in docs/results.md
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
         cfg = compose("config", overrides=[f"agent={agent}", "logger=none",
