@@ -108,7 +108,8 @@ def _meta_test(cfg: DictConfig, output_dir: Path) -> dict:
         curves.append(adaptation_curve(maml, adapt_env, env, tasks, steps=mt.steps,
                                        deterministic=mt.deterministic, seed=cfg.seed,
                                        repeat=repeat, **setup)[0])  # fmt: skip
-    played = evaluate_baselines(env, cfg.seed, mt.episodes * count)  # the same episodes
+    played = evaluate_baselines(env, cfg.seed, mt.episodes * count,
+                                planner=mt.get("planner", False))  # the same episodes  # fmt: skip
     report = _report(payload.get("name", "agent"), tasks, curves, played, cfg,
                      setup["trajectories"], maml.alpha)  # fmt: skip
     path = _report_path(cfg, output_dir)
@@ -126,7 +127,8 @@ def _report(name: str, tasks: Task, curves: list[list[dict]], played: dict, cfg:
             trajectories: int, alpha: float) -> dict:  # fmt: skip
     """The ``meta_test.json`` document (module docstring)."""
     mt, count = cfg.meta_test, tasks.batch_size[0]
-    heuristics = {k: S.heuristic_entry(played[k]["cost"], count) for k in S.HEURISTICS}
+    heuristics = {k: S.heuristic_entry(played[k]["cost"], count) for k in S.HEURISTICS
+                  if k in played}  # fmt: skip
     heuristics[S.REFERENCE]["speed"] = played[S.REFERENCE]["speed"][0].item()
     reference = heuristics[S.REFERENCE]["per_task"]
     steps = []

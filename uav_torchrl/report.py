@@ -36,8 +36,8 @@ from uav_torchrl.training.logging import read_rows
 
 # Overrides left out of a run's label: those that do not change what it learns, and the study
 # and budget that its folder already names (outputs/experiments/<study>/<budget>).
-IGNORED = ("seed", "logger", "trainer.progress", "device", "compare_baselines", "existing",
-           "experiment", "budget")  # fmt: skip
+IGNORED = ("seed", "logger", "trainer.progress", "device", "compare_baselines", "compare_planner",
+           "existing", "experiment", "budget")  # fmt: skip
 FINAL = ("cost", "avg_aoi", "avg_energy", "restoring_frac")
 SWEPT = ("cost", "avg_aoi", "avg_energy", "seconds")  # the panels of a sweep figure
 UNITS = {"avg_aoi": "avg AoI (slots)", "avg_energy": "avg energy (J/slot)",

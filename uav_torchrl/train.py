@@ -68,7 +68,9 @@ def main(cfg: DictConfig) -> float:
     rows = {name: report["metrics"]}
     env = experiment.eval_env
     if cfg.compare_baselines and hasattr(env, "tasks"):
-        played = evaluate_baselines(env, cfg.seed + 1, cfg.trainer.eval_episodes)  # its episodes
+        played = evaluate_baselines(
+            env, cfg.seed + 1, cfg.trainer.eval_episodes, planner=cfg.get("compare_planner", False)
+        )  # its episodes
         baselines = {label: summarize(metrics) for label, metrics in played.items()}
         (experiment.run_dir / "baselines.json").write_text(json.dumps(baselines, indent=2))
         rows.update(baselines)

@@ -28,6 +28,11 @@ class Agent(nn.Module):
     defaults.
     """
 
+    # Frames the agent played in the training env before the collector started (a warm start's
+    # demonstrations; they count in the run's budget) and that phase's metrics, logged at them.
+    pretraining_frames: int = 0
+    pretraining_metrics: dict[str, float] = {}  # noqa: RUF012 (read-only default)
+
     @property
     def policy(self) -> nn.Module:
         raise NotImplementedError

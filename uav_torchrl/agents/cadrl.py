@@ -215,6 +215,10 @@ class CADRL(Agent):
         init_from: a train run (its dir or ``checkpoints/last.pt``; CADRL or MLCADRL) whose
             actor, and critic when it trained one, this agent starts from (``agent=tlcadrl``:
             transfer learning). None: fresh networks.
+        warm_start: options of :class:`~uav_torchrl.agents.warm_start.HeuristicWarmStart`
+            (``agent=cadrl_warm``): the actor cloned from the AoI heuristic's actions and the
+            critic fitted to its returns, on demonstrations played in ``env`` before training
+            (their frames count in the run's budget). None: no warm start.
         device: where the networks live.
     """
 
@@ -222,7 +226,7 @@ class CADRL(Agent):
         self, env: EnvBase, loss: Callable[..., Any], actor: dict | None = None,
         critic: dict | None = None, gamma: float = 0.99, lmbda: float = 0.95,
         tasks: dict | None = None, init_from: str | None = None,
-        device: str | torch.device = "cpu",
+        warm_start: dict | None = None, device: str | torch.device = "cpu",
     ) -> None:  # fmt: skip
         super().__init__()
         check_number("gamma", gamma, 0.0, 1.0)
@@ -245,6 +249,14 @@ class CADRL(Agent):
             env.set_tasks(self.sampler.sample(env.num_envs))
         if init_from:
             self._initialize_from(Path(init_from))
+        if warm_start is not None:
+            from uav_torchrl.agents.warm_start import HeuristicWarmStart  # imports fit_critic
+
+            with config_scope("warm_start"):
+                self.pretraining_metrics = HeuristicWarmStart(**warm_start)(
+                    self.actor, self.critic, env, gamma
+                )
+            self.pretraining_frames = int(self.pretraining_metrics["warm_start/frames"])
 
     def _initialize_from(self, run: Path) -> None:
         """Copies the actor (and a trained critic) of another run's checkpoint."""

@@ -18,6 +18,7 @@ meta_test:
   trajectories: null         # K per inner step; null = the agent's (CADRL: 5)
   alpha: null                # inner step size; null = the agent's (CADRL: 0.1)
   adapt_seeds: 3             # R independent adaptation repeats (1..1000); a task's cost is the mean over its episodes and the R repeats
+  planner: true              # also score the planning reference (policy=planner's defaults) on the same episodes
   compare: []                # other meta_test.json files of the same held-out tasks and episodes: one table with this run's rows (meta_test_table.md)
   output: null               # JSON path; null = <run dir>/meta_test.json
 

@@ -252,12 +252,16 @@ class UAVDataCollectionEnv(EnvBase):
         """This slot's random numbers from one draw of 64-bit words: int16 ``[B, N_max]`` uniform
         integers for the arrivals and ``[B, 5]`` uniforms in (0, 1) with 24-bit resolution for the
         two links' LoS and fading draws and the harvest."""
-        bits = self._bits.random_(-(2**63), 2**63 - 1, generator=self._generator)
+        bits = self._words()
         arrivals = bits.view(torch.int16)[:, : self.config.n_max]
         start = 2 * self._arrival_words
         words = bits.view(torch.int32)[:, start : start + 5]
         uniforms = torch.bitwise_right_shift(words, 8).float().add_(self._u_shift)
         return arrivals, uniforms.mul_(self._u_scale)
+
+    def _words(self) -> Tensor:
+        """This slot's random 64-bit words ``[B, W]`` from the env's generator."""
+        return self._bits.random_(-(2**63), 2**63 - 1, generator=self._generator)
 
     def _check_action(self, move: Tensor, schedule: Tensor, offload: Tensor) -> None:
         """Raises on a discrete action out of range or a non-finite move (one device sync per

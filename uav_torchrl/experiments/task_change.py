@@ -168,6 +168,8 @@ def table(results: dict[int, dict], episodes: int, budgets: dict[str, str],
             cells.append(f"{mean:.1f} ± {half:.1f}")
         lines.append(f"| {method} | {budgets[method]} | " + " | ".join(cells) + " |")
     for label, name in BASELINE_NAMES.items():
+        if not all(label in h for h in heuristics.values()):  # a result from before it existed
+            continue
         mean, half = mean_ci([h[label][1] for h in heuristics.values()])
         lines.append(f"| {name} | none | " + " | ".join([f"{mean:.1f} ± {half:.1f}"] * len(marks))
                      + " |")  # fmt: skip

@@ -21,7 +21,7 @@ from uav_torchrl.errors import ConfigError
 from uav_torchrl.training.evaluation import mean_ci, summarize
 
 REFERENCE = "greedy_tuned"  # the heuristic every method is paired with (agents/heuristics.py)
-HEURISTICS = ("greedy_tuned", "greedy", "random")
+HEURISTICS = ("greedy_tuned", "greedy_gain", "planner", "greedy", "random")  # those played
 SAME = ("seed", "episodes", "deterministic", "tasks")  # what compared meta-tests must share
 
 
@@ -116,7 +116,7 @@ def table(reports: dict[str, dict]) -> str:
                   _cell(last["vs_greedy_tuned"])]  # fmt: skip
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
     first = next(iter(reports.values()))
-    for name in HEURISTICS:
+    for name in (h for h in HEURISTICS if h in first["heuristics"]):
         entry = first["heuristics"][name]
         label = f"{name} ({entry['speed']:g} m/s)" if "speed" in entry else name
         cells = [_cell(entry["over_tasks"]), *[""] * (len(head) - 2)]

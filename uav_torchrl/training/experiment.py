@@ -73,8 +73,10 @@ def with_episode_return(env: EnvBase) -> EnvBase:
 def fresh_networks(agent_cfg: DictConfig, checkpoint: dict | None) -> dict[str, Any]:
     """Constructor overrides for an agent whose state comes from ``checkpoint``: no
     ``init_from`` (the checkpoint's weights replace those anyway, and the source run need not
-    exist any more)."""
-    return {"init_from": None} if checkpoint is not None and "init_from" in agent_cfg else {}
+    exist any more) and no ``warm_start`` (its demonstrations were played before)."""
+    if checkpoint is None:
+        return {}
+    return {key: None for key in ("init_from", "warm_start") if key in agent_cfg}
 
 
 class Experiment:
@@ -123,6 +125,8 @@ class Experiment:
         self.agent.setup_evaluation(self.eval_env)
         if checkpoint is not None:
             self._restore_progress(checkpoint)
+        else:
+            self.frames = self.agent.pretraining_frames
         self.run_dir.mkdir(parents=True, exist_ok=True)
         self._make_collector()
         self._make_logger(checkpoint)
@@ -285,8 +289,12 @@ class Experiment:
         t = self.cfg.trainer
         bar = tqdm(total=t.total_frames, initial=self.frames, disable=not t.get("progress", True),
                    unit="frames", dynamic_ncols=True)  # fmt: skip
-        if t.get("eval_at_start", False) and self.iteration == 0 and not self.logger.rows:
-            self.logger.log(0, 0, self._evaluate(prefix="eval/"))  # the policy before training
+        if self.iteration == 0 and not self.logger.rows:
+            if self.agent.pretraining_frames:  # the warm-started policy, at its frames
+                self.logger.log(self.frames, 0, {**self.agent.pretraining_metrics,
+                                                 **self._evaluate(prefix="eval/")})  # fmt: skip
+            elif t.get("eval_at_start", False):
+                self.logger.log(0, 0, self._evaluate(prefix="eval/"))  # the policy before training
         self._time["since"] = time.perf_counter()
         start = time.perf_counter()
         try:

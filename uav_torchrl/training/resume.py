@@ -19,6 +19,7 @@ RESUMABLE = (
     "existing",
     "device",
     "compare_baselines",
+    "compare_planner",
     "logger",
     "trainer.name",
     "trainer.total_frames",

@@ -1,0 +1,154 @@
+"""A warm start from a heuristic (beyond the paper; ``agent.warm_start``): the AoI heuristic plays
+whole episodes in the training env, the actor is cloned from its actions (behaviour cloning) and
+the critic regressed on its discounted returns; reinforcement learning then fine-tunes both.
+
+The demonstrations are training frames: they come from the training env's own random stream, so
+the run's frame budget counts them (``Agent.pretraining_frames``) and the collector goes on from
+where they left the stream.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import torch
+from tensordict import TensorDictBase
+from torch import Tensor, nn
+
+from uav_torchrl.agents.cadrl import fit_critic
+from uav_torchrl.agents.heuristics import greedy_module
+from uav_torchrl.envs import UAVDataCollectionEnv
+from uav_torchrl.envs import keys as K
+from uav_torchrl.errors import ConfigError, check_number, config_scope
+from uav_torchrl.objectives.heads import head_log_probs, policy_heads
+
+# What the cloned actor reads and the heuristic's actions it is fitted to.
+_KEYS = [K.OBSERVATION, K.SCHEDULE_MASK, K.MOVE, K.SCHEDULE, K.OFFLOAD]
+
+
+def discounted_returns(reward: Tensor, gamma: float) -> Tensor:
+    """``G_t = r_t + gamma G_{t+1}`` of whole episodes ``[B, T, 1]`` (0 after the last slot)."""
+    out = torch.empty_like(reward)
+    running = torch.zeros_like(reward[:, 0])
+    for t in range(reward.shape[1] - 1, -1, -1):
+        running = reward[:, t] + gamma * running
+        out[:, t] = running
+    return out
+
+
+def demonstrations(env: UAVDataCollectionEnv, policy: nn.Module, episodes: int,
+                   gamma: float) -> TensorDictBase:  # fmt: skip
+    """At least ``episodes`` whole episodes of ``policy`` in ``env`` (rounds of ``B``), flat
+    ``[E T]``, with their discounted returns ``"return_to_go"`` ``[E T, 1]``."""
+    rounds = []
+    for _ in range(-(-episodes // env.num_envs)):
+        with torch.no_grad():
+            rollout = env.rollout(env.max_episode_steps, policy, break_when_any_done=False)
+        returns = discounted_returns(rollout.get(("next", K.REWARD)), gamma)
+        rounds.append(rollout.select(*_KEYS).set("return_to_go", returns))
+    return torch.cat(rounds).reshape(-1)
+
+
+class HeuristicWarmStart:
+    """Behaviour cloning of the CADRL actor, and Monte-Carlo regression of its critic, on the
+    demonstrations of a heuristic.
+
+    Args:
+        heuristic: the AoI heuristic's options (``speed``, ``cruise``, ``schedule`` of
+            :func:`~uav_torchrl.agents.heuristics.greedy_policy`; ``policy=greedy_gain``'s by
+            default in ``agent=cadrl_warm``).
+        episodes: demonstration episodes (at least; rounds of the env's batch).
+        epochs: passes of Adam over the demonstrations, for the actor and for the critic.
+        lr: Adam's learning rate.
+        minibatch_size: rows per Adam step.
+        move_weight: weight of the move's squared error (in half-widths of the box) beside the
+            discrete heads' negative log-likelihood.
+        move_scale: the move head's std (pre-tanh) after cloning: the exploration that RL
+            fine-tuning starts from (cloning a deterministic heuristic would shrink it to 0).
+    """
+
+    def __init__(self, heuristic: dict | None = None, episodes: int = 200, epochs: int = 10,
+                 lr: float = 1e-3, minibatch_size: int = 256, move_weight: float = 1.0,
+                 move_scale: float = 0.3) -> None:  # fmt: skip
+        check_number("episodes", episodes, 1, integer=True)
+        check_number("epochs", epochs, 1, integer=True)
+        check_number("lr", lr, 0.0, low_open=True, high_open=True)
+        check_number("minibatch_size", minibatch_size, 1, integer=True)
+        check_number("move_weight", move_weight, 0.0, high_open=True)
+        check_number("move_scale", move_scale, 0.0, low_open=True, high_open=True)
+        heuristic = dict(heuristic or {})
+        unknown = sorted(set(heuristic) - {"speed", "cruise", "schedule"})
+        if unknown:
+            raise ConfigError("heuristic", unknown, "speed, cruise and schedule (those of "
+                              "policy=greedy)", "names unknown options")  # fmt: skip
+        self.heuristic, self.episodes, self.epochs, self.lr = heuristic, episodes, epochs, lr
+        self.minibatch_size, self.move_weight, self.move_scale = (
+            minibatch_size,
+            move_weight,
+            move_scale,
+        )
+
+    def __call__(self, actor: nn.Module, critic: nn.Module, env, gamma: float) -> dict[str, float]:
+        """Clones ``actor`` and fits ``critic`` on demonstrations played in ``env``; returns
+        ``warm_start/...`` metrics (``frames`` among them)."""
+        if not isinstance(env, UAVDataCollectionEnv):
+            raise ValueError("agent.warm_start clones a heuristic of the UAV env (env=uav)")
+        start = time.perf_counter()
+        with config_scope("heuristic"):
+            heuristic = greedy_module(env, **self.heuristic)
+        demos = demonstrations(env, heuristic, self.episodes, gamma)
+        metrics = self._clone(actor, demos, env)
+        obs, target = demos.get(K.OBSERVATION), demos.get("return_to_go")
+        optimizer = torch.optim.Adam(critic.parameters(), lr=self.lr)
+        fitted = fit_critic(critic.module, optimizer, obs, target, self.epochs, self.minibatch_size)
+        metrics["warm_start/explained_variance"] = fitted["loss/explained_variance"]
+        metrics["warm_start/frames"] = float(demos.numel())
+        metrics["warm_start/seconds"] = time.perf_counter() - start
+        return metrics
+
+    def _clone(self, actor: nn.Module, demos: TensorDictBase, env) -> dict[str, float]:
+        spec = env.full_action_spec_unbatched[K.MOVE]
+        low, high = spec.space.low.to(demos.device), spec.space.high.to(demos.device)
+        centre, half = (high + low) / 2, (high - low) / 2
+        params = [p for p in actor.parameters() if p.requires_grad]
+        optimizer = torch.optim.Adam(params, lr=self.lr)
+        for _ in range(self.epochs):
+            for idx in torch.randperm(demos.numel(), device=demos.device).split(
+                self.minibatch_size
+            ):
+                loss = self._loss(actor, demos[idx], centre, half)[0]
+                optimizer.zero_grad(set_to_none=True)
+                loss.backward()
+                optimizer.step()
+        self._set_move_scale(actor)
+        with torch.no_grad():
+            loss, fit = self._loss(actor, demos, centre, half)
+        return {"warm_start/loss": float(loss), **fit}
+
+    def _loss(self, actor: nn.Module, batch: TensorDictBase, centre: Tensor,
+              half: Tensor) -> tuple[Tensor, dict[str, float]]:  # fmt: skip
+        dist = actor.get_dist(batch)
+        lp = head_log_probs(dist, batch)
+        heads = policy_heads(dist)
+        move = (heads["move"].deterministic_sample - centre) / half
+        move_err = (move - (batch.get(K.MOVE) - centre) / half).pow(2).sum(-1)
+        loss = -(lp["schedule"] + lp["offload"]).mean() + self.move_weight * move_err.mean()
+        with torch.no_grad():
+            fit = {
+                f"warm_start/{name}_accuracy": float(
+                    (heads[name].logits.argmax(-1) == batch.get(key)).float().mean()
+                )
+                for name, key in (("schedule", K.SCHEDULE), ("offload", K.OFFLOAD))
+            }
+            fit["warm_start/move_rmse"] = float(move_err.mean().sqrt())
+        return loss, fit
+
+    def _set_move_scale(self, actor: nn.Module) -> None:
+        scales = [p for n, p in actor.named_parameters() if n.endswith("log_scale")]
+        if not scales:
+            raise ValueError("agent.warm_start needs the actor's state-independent scale "
+                             "(agent.actor.scale=param)")  # fmt: skip
+        with torch.no_grad():
+            for p in scales:
+                p.fill_(math.log(self.move_scale))
