@@ -1,5 +1,5 @@
 """Figures from run dirs: ``python -m uav_torchrl.plots learning-curve RUN_DIR --out FILE.png``
-and ``python -m uav_torchrl.plots curves --run LABEL=DIR ... --out FILE.png``.
+and ``python -m uav_torchrl.plots curves --run LABEL=DIR ... --out FILE.png [--x minutes]``.
 
 The learning curve shows the evaluated metric (default ``eval/cost``) and the training-episode
 metric against collected frames, with the baselines of ``RUN_DIR/baselines.json`` (written by
@@ -69,30 +69,50 @@ def run_dirs(path: Path) -> list[Path]:
     return found
 
 
-def mean_curve(dirs: list[Path], metric: str) -> tuple[list[tuple[int, float, float]], int]:
-    """``[(frames, mean, 95% half-width)]`` of ``metric`` over the runs ``dirs`` at the frames
-    every one of them logged it, and the number of runs."""
-    runs = [{r["frames"]: r[metric] for r in _rows(d) if metric in r} for d in dirs]
+def mean_curve(dirs: list[Path], metric: str,
+               x: str = "frames") -> tuple[list[tuple[float, float, float]], int]:  # fmt: skip
+    """``[(x, mean, 95% half-width)]`` of ``metric`` over the runs ``dirs`` at the frames every
+    one of them logged it, and the number of runs; ``x`` is the frames or, with
+    ``x="minutes"``, the runs' mean training wall-clock at those frames (:func:`minutes`)."""
+    runs = [{r["frames"]: r for r in _rows(d) if metric in r} for d in dirs]
     frames = sorted(set.intersection(*(set(r) for r in runs)))
     if not frames:
         raise ValueError(f"the runs {[str(d) for d in dirs]} logged no {metric} at common frames")
-    return [(f, *mean_ci([r[f] for r in runs])) for f in frames], len(runs)
+    clocks = [minutes(_rows(d)) for d in dirs]
+    points = []
+    for f in frames:
+        where = f if x == "frames" else sum(c[f] for c in clocks) / len(clocks)
+        points.append((where, *mean_ci([r[f][metric] for r in runs])))
+    return points, len(runs)
+
+
+def minutes(rows: list[dict]) -> dict[int, float]:
+    """Training wall-clock in minutes at each logged frame count: ``time/elapsed`` (the loop's
+    clock) plus the warm start's ``warm_start/seconds`` (played before the loop, and its row's
+    own time)."""
+    warm = next((r["warm_start/seconds"] for r in rows if "warm_start/seconds" in r), 0.0)
+    return {r["frames"]: (r.get("time/elapsed", 0.0) + warm) / 60 for r in rows}
+
+
+X_LABELS = {"frames": "collected frames", "minutes": "training minutes (this machine)"}
 
 
 def curves(groups: dict[str, list[Path]], out: Path, metric: str = "eval/cost",
-           title: str | None = None, pdf: bool = False) -> Path:  # fmt: skip
-    """``metric`` against frames, one line per label (its run dirs are the seeds): the mean at
-    the frames all of them logged, shaded by the 95% interval of the mean (Student's t); the
-    heuristics of every run's ``baselines.json`` averaged over the runs, dashed. With ``pdf`` a
-    PDF beside the PNG."""
+           title: str | None = None, pdf: bool = False, x: str = "frames") -> Path:  # fmt: skip
+    """``metric`` against frames (or, ``x="minutes"``, training wall-clock), one line per label
+    (its run dirs are the seeds): the mean at the frames all of them logged, shaded by the 95%
+    interval of the mean (Student's t); the heuristics (and the planner) of every run's
+    ``baselines.json`` averaged over the runs, dashed. With ``pdf`` a PDF beside the PNG."""
+    if x not in X_LABELS:
+        raise ValueError(f"--x {x!r}: allowed {sorted(X_LABELS)}")
     fig, ax = plt.subplots(figsize=(7, 4))
     heuristics: dict[str, list[float]] = {}
     name = metric.split("/", 1)[-1]
     for i, (label, runs) in enumerate(groups.items()):
-        points, n = mean_curve(runs, metric)
-        frames, mean, half = zip(*points, strict=True)
-        ax.plot(frames, mean, color=f"C{i}", lw=2, label=f"{label} (n={n})")
-        ax.fill_between(frames, [m - h for m, h in zip(mean, half, strict=True)],
+        points, n = mean_curve(runs, metric, x)
+        where, mean, half = zip(*points, strict=True)
+        ax.plot(where, mean, color=f"C{i}", lw=2, label=f"{label} (n={n})")
+        ax.fill_between(where, [m - h for m, h in zip(mean, half, strict=True)],
                         [m + h for m, h in zip(mean, half, strict=True)], color=f"C{i}",
                         alpha=0.2)  # fmt: skip
         for d in runs:
@@ -102,9 +122,9 @@ def curves(groups: dict[str, list[Path]], out: Path, metric: str = "eval/cost",
                         heuristics.setdefault(h, []).append(m[name]["mean"])
     for j, (label, values) in enumerate(heuristics.items()):
         ax.axhline(sum(values) / len(values), ls="--", color=f"C{len(groups) + j}", label=label)
-    ax.set_xlabel("collected frames")
+    ax.set_xlabel(X_LABELS[x])
     ax.set_ylabel(name)
-    ax.set_title(title or f"{name} against frames")
+    ax.set_title(title or f"{name} against {X_LABELS[x].split(' (')[0]}")
     ax.legend(fontsize=8)
     return save_figure(fig, ax, out, pdf)
 
@@ -168,6 +188,8 @@ def main(argv: list[str] | None = None) -> None:
                     help="a run dir or a multirun dir (its job folders are the seeds)")  # fmt: skip
     cv.add_argument("--out", type=Path, required=True)
     cv.add_argument("--metric", default="eval/cost")
+    cv.add_argument("--x", default="frames", choices=sorted(X_LABELS),
+                    help="the x axis: collected frames or training wall-clock minutes")  # fmt: skip
     cv.add_argument("--title")
     args = parser.parse_args(argv)
     if args.what == "curves":
@@ -193,7 +215,7 @@ def _curves_main(parser: argparse.ArgumentParser, args: argparse.Namespace) -> N
         parser.error(f"--run {bad[0]!r}: expected LABEL=DIR")
     try:
         groups = {k: run_dirs(Path(v)) for k, v in (item.split("=", 1) for item in args.run)}
-        print(curves(groups, args.out, args.metric, args.title))
+        print(curves(groups, args.out, args.metric, args.title, x=args.x))
     except ValueError as err:
         parser.error(str(err))
 

@@ -348,3 +348,22 @@ def test_curves_average_the_seeds_of_a_multirun_dir_in_one_figure(tmp_path):
     assert out.read_bytes()[:4] == b"\x89PNG"
     with pytest.raises(SystemExit):
         plots(["curves", "--run", f"none={tmp_path / 'absent'}", "--out", str(out)])
+
+
+def test_curves_against_minutes_count_the_warm_start_before_the_loop(tmp_path):
+    from uav_torchrl.plots import main as plots
+    from uav_torchrl.plots import mean_curve
+
+    for seed, elapsed in enumerate((60.0, 120.0)):
+        job = tmp_path / "multi" / f"{seed}_seed={seed}"
+        job.mkdir(parents=True)
+        (job / "metrics.csv").write_text(
+            "frames,iteration,eval/cost,warm_start/seconds,time/elapsed\n"
+            "2000,0,990.0,30.0,\n"  # the warm-started policy, logged before the loop's clock
+            f"4000,1,980.0,,{elapsed}\n"
+        )
+    points, _ = mean_curve(sorted((tmp_path / "multi").iterdir()), "eval/cost", x="minutes")
+    assert [p[:2] for p in points] == [(0.5, 990.0), (pytest.approx(2.0), 980.0)]
+    out = tmp_path / "wallclock.png"
+    plots(["curves", "--run", f"warm={tmp_path / 'multi'}", "--x", "minutes", "--out", str(out)])
+    assert out.read_bytes()[:4] == b"\x89PNG"

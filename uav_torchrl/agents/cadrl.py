@@ -252,9 +252,12 @@ class CADRL(Agent):
         if warm_start is not None:
             from uav_torchrl.agents.warm_start import HeuristicWarmStart  # imports fit_critic
 
+            def new_tasks() -> None:  # domain randomisation: every round plays new tasks
+                env.set_tasks(self.sampler.sample(env.num_envs))
+
             with config_scope("warm_start"):
                 self.pretraining_metrics = HeuristicWarmStart(**warm_start)(
-                    self.actor, self.critic, env, gamma
+                    self.actor, self.critic, env, gamma, new_tasks if self.sampler else None
                 )
             self.pretraining_frames = int(self.pretraining_metrics["warm_start/frames"])
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 
 import torch
 from tensordict import TensorDictBase
@@ -37,12 +38,15 @@ def discounted_returns(reward: Tensor, gamma: float) -> Tensor:
     return out
 
 
-def demonstrations(env: UAVDataCollectionEnv, policy: nn.Module, episodes: int,
-                   gamma: float) -> TensorDictBase:  # fmt: skip
+def demonstrations(env: UAVDataCollectionEnv, policy: nn.Module, episodes: int, gamma: float,
+                   before_round: Callable[[], None] | None = None) -> TensorDictBase:  # fmt: skip
     """At least ``episodes`` whole episodes of ``policy`` in ``env`` (rounds of ``B``), flat
-    ``[E T]``, with their discounted returns ``"return_to_go"`` ``[E T, 1]``."""
+    ``[E T]``, with their discounted returns ``"return_to_go"`` ``[E T, 1]``;
+    ``before_round`` is called before each round (e.g. to set the envs' next tasks)."""
     rounds = []
     for _ in range(-(-episodes // env.num_envs)):
+        if before_round is not None:
+            before_round()
         with torch.no_grad():
             rollout = env.rollout(env.max_episode_steps, policy, break_when_any_done=False)
         returns = discounted_returns(rollout.get(("next", K.REWARD)), gamma)
@@ -89,15 +93,16 @@ class HeuristicWarmStart:
             move_scale,
         )
 
-    def __call__(self, actor: nn.Module, critic: nn.Module, env, gamma: float) -> dict[str, float]:
-        """Clones ``actor`` and fits ``critic`` on demonstrations played in ``env``; returns
-        ``warm_start/...`` metrics (``frames`` among them)."""
+    def __call__(self, actor: nn.Module, critic: nn.Module, env, gamma: float,
+                 before_round: Callable[[], None] | None = None) -> dict[str, float]:  # fmt: skip
+        """Clones ``actor`` and fits ``critic`` on demonstrations played in ``env``
+        (:func:`demonstrations`); returns ``warm_start/...`` metrics (``frames`` among them)."""
         if not isinstance(env, UAVDataCollectionEnv):
             raise ValueError("agent.warm_start clones a heuristic of the UAV env (env=uav)")
         start = time.perf_counter()
         with config_scope("heuristic"):
             heuristic = greedy_module(env, **self.heuristic)
-        demos = demonstrations(env, heuristic, self.episodes, gamma)
+        demos = demonstrations(env, heuristic, self.episodes, gamma, before_round)
         metrics = self._clone(actor, demos, env)
         obs, target = demos.get(K.OBSERVATION), demos.get("return_to_go")
         optimizer = torch.optim.Adam(critic.parameters(), lr=self.lr)
