@@ -34,8 +34,8 @@ bench: install  ## env throughput vs a single-env numpy loop; updates docs/bench
 bench-meta: install  ## MLCADRL's meta-iteration at the paper's sizes; updates docs/benchmarks.md
 	$(PY) -m uav_torchrl.bench meta --json docs/bench_meta.json --write docs/benchmarks.md
 
-train: install  ## the main job: CADRL on the default task, evaluated beside both AoI heuristics and random
-	$(PY) -m uav_torchrl.train
+train: install  ## the main job: CADRL warm-started from the AoI heuristic (agent=cadrl_warm), evaluated beside the AoI heuristics, the planner and random
+	$(PY) -m uav_torchrl.train agent=cadrl_warm
 
 baselines: install  ## evaluate the heuristic policies on the default task
 	$(PY) -m uav_torchrl.evaluate --multirun policy=greedy,greedy_tuned,random,idle

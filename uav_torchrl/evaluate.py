@@ -1,7 +1,7 @@
 """Evaluate a policy on a batched env: ``python -m uav_torchrl.evaluate policy=greedy`` or a
 trained agent with ``checkpoint=RUN_DIR`` (or its ``checkpoints/last.pt``).
 
-Prints a table and writes ``eval.json`` (``{"policy", "episodes", "metrics", "env"}``) to
+Prints a table and writes ``eval.json`` (``{"policy", "episodes", "metrics", "env", "seconds"}``) to
 ``eval.output`` or the run dir. With a checkpoint the env is the one the agent was trained on,
 changed by any ``env.<field>=...`` given on the command line.
 """
@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import logging
+import time
 from pathlib import Path
 
 import hydra
@@ -88,14 +89,18 @@ def run(cfg: DictConfig, policy_name: str, output_dir: Path,
     torch.manual_seed(cfg.seed)
     env, policy, trained = build_policy(cfg, env_overrides or [])
     name = trained or policy_name
+    start = time.perf_counter()
     metrics = evaluate_policy(env, policy, cfg.eval.episodes, env.max_episode_steps,
                               deterministic=cfg.eval.deterministic)  # fmt: skip
+    seconds = time.perf_counter() - start
     env_dict = env.config.to_dict() if hasattr(env, "config") else OmegaConf.to_container(cfg.env)
     report = evaluation_report(name, cfg.eval.episodes, metrics, env_dict)
+    report["seconds"] = seconds  # the evaluation's wall-clock (a planner's cost)
     path = Path(cfg.eval.output) if cfg.eval.output else output_dir / "eval.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(report, indent=2))
     log.info("%s", format_table({name: metrics}))
+    log.info("%.1f s for %d episodes", seconds, cfg.eval.episodes)
     log.info("wrote %s", path)
     return report
 

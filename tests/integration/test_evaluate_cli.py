@@ -27,7 +27,8 @@ def test_env_yaml_values_equal_the_dataclass_defaults():
     assert set(env) == set(UAVEnvConfig().to_dict())
 
 
-@pytest.mark.parametrize("policy", ["greedy", "greedy_tuned", "random", "idle"])
+@pytest.mark.parametrize("policy", ["greedy", "greedy_tuned", "greedy_gain", "planner", "random",
+                                    "idle"])  # fmt: skip
 def test_report_schema(tmp_path, policy):
     cfg = composed(
         f"policy={policy}",
@@ -39,7 +40,9 @@ def test_report_schema(tmp_path, policy):
     report = run(cfg, policy, tmp_path)
     saved = json.loads((tmp_path / "out.json").read_text())
     assert saved == report
-    assert set(saved) == {"policy", "episodes", "metrics", "env"}
+    assert (
+        set(saved) == {"policy", "episodes", "metrics", "env", "seconds"} and saved["seconds"] > 0
+    )
     assert saved["policy"] == policy and saved["episodes"] == 6
     assert set(saved["metrics"]) == REPORT_METRICS
     for stats in saved["metrics"].values():
