@@ -5,8 +5,9 @@ into ``C x S`` rows of one batched lookahead env per evaluated env: ``C`` candid
 (fly toward one of the ``targets`` SNs the AoI heuristic ranks first, at each of ``speeds``,
 scheduling one of the ``uploads`` SNs of highest expected gain), each followed by the base policy
 (the tuned AoI heuristic) for the rest of the ``horizon``, over ``S`` sampled futures. It plays
-the candidate with the lowest mean cost over the horizon. This is Bertsekas' rollout algorithm: the base policy's own first action
-is among the candidates, so with enough samples the planner is no worse than its base policy.
+the candidate with the lowest mean cost over the horizon. This is Bertsekas' rollout algorithm:
+the base policy's own first action is among the candidates, so with enough samples the planner is
+no worse than its base policy.
 
 The ``S`` futures of one evaluated env are common to its ``C`` candidates (the same arrivals,
 channel and harvest draws: common random numbers), so candidates are compared on the same luck,
