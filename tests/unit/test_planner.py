@@ -9,7 +9,7 @@ import torch
 
 from tests.conftest import ALWAYS_ARRIVE, make_env, step
 from uav_torchrl.agents.heuristics import UplinkGain, greedy_policy
-from uav_torchrl.agents.planner import LOOKAHEAD_SEED_OFFSET, MAX_PLANNER_SEED, planner_policy
+from uav_torchrl.agents.planner import LOOKAHEAD_SEED_OFFSET, TEACHER_SEED_OFFSET, planner_policy
 from uav_torchrl.envs import UAVDataCollectionEnv
 from uav_torchrl.envs import keys as K
 from uav_torchrl.errors import ConfigError
@@ -85,7 +85,7 @@ def test_the_candidates_of_a_future_share_its_draws(words):
         ("speeds", [25.0], "(0, 20]"),
         ("speeds", 10.0, "a non-empty list of speeds in (0, 20] m/s"),
         ("schedule", "nearest", "'gain'"),
-        ("seed", MAX_PLANNER_SEED, "[0, 1.94967e+08]"),
+        ("seed", TEACHER_SEED_OFFSET, "[0, 99999999]"),
     ],
 )
 def test_bad_planner_options_name_the_field(option, value, allowed):

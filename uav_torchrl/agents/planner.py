@@ -37,9 +37,12 @@ from uav_torchrl.errors import ConfigError, check_choice, check_number, config_s
 
 # The lookahead's seeds lie in [LOOKAHEAD_SEED_OFFSET, 2**32), above every training, evaluation,
 # tuning and adaptation seed of a run (docs/model.md, "Random streams"); the CPU generator keeps
-# a seed's low 32 bits, so a planner seed must stay below MAX_PLANNER_SEED.
+# a seed's low 32 bits, so a planner seed must stay below MAX_PLANNER_SEED. Evaluation planners
+# (policy=planner) take seeds below TEACHER_SEED_OFFSET, a warm start's teacher the run's seed
+# plus it, so an evaluation's lookahead never draws a teacher's numbers.
 LOOKAHEAD_SEED_OFFSET = 4_100_000_000
 MAX_PLANNER_SEED = 2**32 - LOOKAHEAD_SEED_OFFSET
+TEACHER_SEED_OFFSET = 100_000_000
 
 
 class LookaheadEnv(UAVDataCollectionEnv):
@@ -189,7 +192,9 @@ def planner_policy(env, horizon: int = 10, samples: int = 4, targets: int = 3,
                    uploads: int = 1, speeds: Sequence[float] = (8.0, 10.0, 12.0),
                    base_speed: float = 10.0, schedule: str = "gain",
                    seed: int = 0) -> LookaheadPlanner:  # fmt: skip
-    """The planning reference of ``env`` (``policy=planner``; :class:`LookaheadPlanner`)."""
+    """The planning reference of ``env`` (``policy=planner``; :class:`LookaheadPlanner`); its
+    ``seed`` is below ``TEACHER_SEED_OFFSET``."""
     with config_scope("policy"):
+        check_number("seed", seed, 0, TEACHER_SEED_OFFSET - 1, integer=True)
         return LookaheadPlanner(env, horizon, samples, targets, uploads, speeds, base_speed,
                                 schedule, seed)  # fmt: skip

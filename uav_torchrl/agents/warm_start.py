@@ -19,11 +19,14 @@ from torch import Tensor, nn
 
 from uav_torchrl.agents.cadrl import fit_critic
 from uav_torchrl.agents.heuristics import greedy_module
+from uav_torchrl.agents.planner import MAX_PLANNER_SEED, TEACHER_SEED_OFFSET, LookaheadPlanner
 from uav_torchrl.envs import UAVDataCollectionEnv
 from uav_torchrl.envs import keys as K
 from uav_torchrl.errors import ConfigError, check_number, config_scope
 from uav_torchrl.objectives.heads import head_log_probs, policy_heads
 
+# The planner's options a warm start takes (its base policy is the heuristic cloned otherwise).
+PLANNER_OPTIONS = ("horizon", "samples", "targets", "uploads", "speeds")
 # What the cloned actor reads and the heuristic's actions it is fitted to.
 _KEYS = [K.OBSERVATION, K.SCHEDULE_MASK, K.MOVE, K.SCHEDULE, K.OFFLOAD]
 
@@ -39,11 +42,13 @@ def discounted_returns(reward: Tensor, gamma: float) -> Tensor:
 
 
 def demonstrations(env: UAVDataCollectionEnv, policy: nn.Module, episodes: int, gamma: float,
-                   before_round: Callable[[], None] | None = None) -> TensorDictBase:  # fmt: skip
+                   before_round: Callable[[], None] | None = None,
+                   ) -> tuple[TensorDictBase, Tensor]:  # fmt: skip
     """At least ``episodes`` whole episodes of ``policy`` in ``env`` (rounds of ``B``), flat
-    ``[E T]``, with their discounted returns ``"return_to_go"`` ``[E T, 1]``;
-    ``before_round`` is called before each round (e.g. to set the envs' next tasks)."""
-    rounds = []
+    ``[E T]``, with their discounted returns ``"return_to_go"`` ``[E T, 1]``, and each
+    episode's cost ``[E]``; ``before_round`` is called before each round (e.g. to set the envs'
+    next tasks)."""
+    rounds, costs = [], []
     for _ in range(-(-episodes // env.num_envs)):
         if before_round is not None:
             before_round()
@@ -51,7 +56,8 @@ def demonstrations(env: UAVDataCollectionEnv, policy: nn.Module, episodes: int, 
             rollout = env.rollout(env.max_episode_steps, policy, break_when_any_done=False)
         returns = discounted_returns(rollout.get(("next", K.REWARD)), gamma)
         rounds.append(rollout.select(*_KEYS).set("return_to_go", returns))
-    return torch.cat(rounds).reshape(-1)
+        costs.append(-rollout.get(("next", K.REWARD)).sum((-2, -1)))
+    return torch.cat(rounds).reshape(-1), torch.cat(costs)
 
 
 class HeuristicWarmStart:
@@ -62,6 +68,12 @@ class HeuristicWarmStart:
         heuristic: the AoI heuristic's options (``speed``, ``cruise``, ``schedule`` of
             :func:`~uav_torchrl.agents.heuristics.greedy_policy`; ``policy=greedy_gain``'s by
             default in ``agent=cadrl_warm``).
+        planner: None: clone the heuristic; else the options of the planner
+            (:class:`~uav_torchrl.agents.planner.LookaheadPlanner`: ``horizon``, ``samples``,
+            ``targets``, ``uploads``, ``speeds``) to clone instead, whose base policy is the
+            heuristic (``agent/warm_start=planner``: policy distillation).
+        seed: the run's seed; a planner's lookahead draws from ``seed + TEACHER_SEED_OFFSET +
+            LOOKAHEAD_SEED_OFFSET``, never an evaluation planner's stream.
         episodes: demonstration episodes (at least; rounds of the env's batch).
         epochs: passes of Adam over the demonstrations, for the actor and for the critic.
         lr: Adam's learning rate.
@@ -72,8 +84,9 @@ class HeuristicWarmStart:
             fine-tuning starts from (cloning a deterministic heuristic would shrink it to 0).
     """
 
-    def __init__(self, heuristic: dict | None = None, episodes: int = 200, epochs: int = 10,
-                 lr: float = 1e-3, minibatch_size: int = 256, move_weight: float = 1.0,
+    def __init__(self, heuristic: dict | None = None, planner: dict | None = None,
+                 seed: int = 0, episodes: int = 200, epochs: int = 10, lr: float = 1e-3,
+                 minibatch_size: int = 256, move_weight: float = 1.0,
                  move_scale: float = 0.3) -> None:  # fmt: skip
         check_number("episodes", episodes, 1, integer=True)
         check_number("epochs", epochs, 1, integer=True)
@@ -86,6 +99,13 @@ class HeuristicWarmStart:
         if unknown:
             raise ConfigError("heuristic", unknown, "speed, cruise and schedule (those of "
                               "policy=greedy)", "names unknown options")  # fmt: skip
+        planner = None if planner is None else dict(planner)
+        unknown = sorted(set(planner or {}) - set(PLANNER_OPTIONS))
+        if unknown:
+            raise ConfigError("planner", unknown, f"{', '.join(PLANNER_OPTIONS)} (those of "
+                              "policy=planner)", "names unknown options")  # fmt: skip
+        check_number("seed", seed, 0, MAX_PLANNER_SEED - TEACHER_SEED_OFFSET - 1, integer=True)
+        self.planner, self.seed = planner, seed
         self.heuristic, self.episodes, self.epochs, self.lr = heuristic, episodes, epochs, lr
         self.minibatch_size, self.move_weight, self.move_scale = (
             minibatch_size,
@@ -100,10 +120,10 @@ class HeuristicWarmStart:
         if not isinstance(env, UAVDataCollectionEnv):
             raise ValueError("agent.warm_start clones a heuristic of the UAV env (env=uav)")
         start = time.perf_counter()
-        with config_scope("heuristic"):
-            heuristic = greedy_module(env, **self.heuristic)
-        demos = demonstrations(env, heuristic, self.episodes, gamma, before_round)
+        demos, costs = demonstrations(env, self._teacher(env), self.episodes, gamma,
+                                      before_round)  # fmt: skip
         metrics = self._clone(actor, demos, env)
+        metrics["warm_start/teacher_cost"] = costs.mean().item()
         obs, target = demos.get(K.OBSERVATION), demos.get("return_to_go")
         optimizer = torch.optim.Adam(critic.parameters(), lr=self.lr)
         fitted = fit_critic(critic.module, optimizer, obs, target, self.epochs, self.minibatch_size)
@@ -111,6 +131,19 @@ class HeuristicWarmStart:
         metrics["warm_start/frames"] = float(demos.numel())
         metrics["warm_start/seconds"] = time.perf_counter() - start
         return metrics
+
+    def _teacher(self, env: UAVDataCollectionEnv) -> nn.Module:
+        """The heuristic, or the planner over it (its base policy and the candidates' upload
+        rule are the heuristic's speed and scheduler)."""
+        with config_scope("heuristic"):
+            heuristic = greedy_module(env, **self.heuristic)
+        if self.planner is None:
+            return heuristic
+        rule = heuristic.module
+        with config_scope("planner"):
+            return LookaheadPlanner(env, **self.planner, base_speed=rule.speed,
+                                    schedule=rule.schedule,
+                                    seed=self.seed + TEACHER_SEED_OFFSET)  # fmt: skip
 
     def _clone(self, actor: nn.Module, demos: TensorDictBase, env) -> dict[str, float]:
         spec = env.full_action_spec_unbatched[K.MOVE]
