@@ -87,7 +87,12 @@ def check_number(field: str, value: Any, low: float = -math.inf, high: float = m
         lo = "(" if low_open or math.isinf(low) else "["
         hi = ")" if high_open or math.isinf(high) else "]"
         what = "an int in" if integer else "a number in"
-        raise ConfigError(field, value, f"{what} {lo}{low:g}, {high:g}{hi}")
+        raise ConfigError(field, value, f"{what} {lo}{_bound(low)}, {_bound(high)}{hi}")
+
+
+def _bound(x: float) -> str:
+    """A bound as written: integers exactly (``99999999``, not ``1e+08``), others by ``:g``."""
+    return str(int(x)) if isinstance(x, int) or (math.isfinite(x) and x == int(x)) else f"{x:g}"
 
 
 def check_choice(field: str, value: Any, choices: tuple | list) -> None:

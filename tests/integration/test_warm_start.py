@@ -8,6 +8,7 @@ import torch
 from tests.conftest import make_env
 from tests.integration.test_train import NETS, composed
 from uav_torchrl.agents.heuristics import greedy_policy, random_policy
+from uav_torchrl.agents.planner import LOOKAHEAD_SEED_OFFSET, TEACHER_SEED_OFFSET
 from uav_torchrl.agents.warm_start import HeuristicWarmStart, discounted_returns
 from uav_torchrl.errors import ConfigError
 from uav_torchrl.modules import make_critic
@@ -74,11 +75,17 @@ def test_demonstrations_count_in_the_frames_and_a_resume_does_not_replay_them(tm
         ("agent.warm_start.heuristic.speed=30", "agent.warm_start.heuristic.speed"),
         ("agent.warm_start.heuristic.schedule=near", "agent.warm_start.heuristic.schedule"),
         ("+agent.warm_start.heuristic.sped=10", "agent.warm_start.heuristic"),
+        (
+            "agent/warm_start=planner agent.warm_start.planner.horizon=0",
+            "agent.warm_start.planner.horizon",
+        ),
+        ("agent/warm_start=planner +agent.warm_start.planner.depth=3", "agent.warm_start.planner"),
+        ("agent/warm_start=planner agent.warm_start.seed=94967296", "agent.warm_start.seed"),
     ],
 )
 def test_bad_warm_start_options_name_the_field(tmp_path, override, field):
     with pytest.raises(ConfigError, match=rf"^{field.replace('.', '[.]')}\b"):
-        Experiment(composed(*WARM, override), tmp_path / "run", name="cadrl_warm")
+        Experiment(composed(*WARM, *override.split()), tmp_path / "run", name="cadrl_warm")
 
 
 def test_the_warm_start_needs_the_uav_env():
@@ -86,3 +93,19 @@ def test_the_warm_start_needs_the_uav_env():
     critic = make_critic(env.observation_spec["observation"].shape[-1], cells=[8])
     with pytest.raises(ValueError, match="env=uav"):
         HeuristicWarmStart(episodes=1)(None, critic, object(), gamma=0.99)
+
+
+def test_the_planner_teacher_is_cloned_on_its_own_lookahead_stream():
+    env = make_env(4, seed=0, n_sensors=4, horizon=30)
+    cfg = composed("agent=cadrl_warm", "env.n_sensors=4", "env.horizon=30")
+    from hydra.utils import instantiate
+
+    agent = instantiate(cfg.agent, env=env, device="cpu", warm_start=None)
+    warm = HeuristicWarmStart({"speed": 10.0, "cruise": True, "schedule": "gain"},
+                              planner={"horizon": 3, "samples": 2, "targets": 2,
+                                       "speeds": [10.0]}, seed=5, episodes=4, epochs=1)  # fmt: skip
+    teacher = warm._teacher(env)
+    assert teacher.seed == 5 + TEACHER_SEED_OFFSET + LOOKAHEAD_SEED_OFFSET
+    assert teacher.rule.schedule == "gain" and teacher.rule.speed == 10.0
+    metrics = warm(agent.actor, agent.critic, env, gamma=0.99)
+    assert metrics["warm_start/frames"] == 4 * 30 and metrics["warm_start/teacher_cost"] > 0
