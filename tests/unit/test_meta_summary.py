@@ -52,7 +52,8 @@ def test_the_table_puts_methods_beside_the_heuristics_on_the_same_tasks():
     assert lines[2].startswith("| mlcadrl | 21.3 ± ") and lines[3].startswith("| cadrl |")
     assert "| -1.8 ± " in lines[2]  # the change at k = 1
     assert lines[4].startswith("| greedy_tuned (10 m/s) | 21.0 ± 24.8 |")  # ±: over the tasks
-    assert [line.split(" |")[0] for line in lines[5:7]] == ["| greedy", "| random"]
+    assert [line.split(" |")[0] for line in lines[5:9]] == ["| greedy_gain", "| planner",
+                                                            "| greedy", "| random"]  # fmt: skip
     assert "over the 3 held-out tasks" in text
 
 

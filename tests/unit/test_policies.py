@@ -14,9 +14,10 @@ from uav_torchrl.agents.heuristics import (
     random_policy,
     tune_greedy_speed,
 )
+from uav_torchrl.agents.planner import planner_policy
 from uav_torchrl.envs import keys as K
 from uav_torchrl.errors import ConfigError
-from uav_torchrl.training.evaluation import evaluate_policy
+from uav_torchrl.training.evaluation import evaluate_episodes, evaluate_policy
 
 
 def test_actions_stay_in_the_action_spec():
@@ -105,6 +106,22 @@ def test_the_tuned_heuristic_picks_the_speed_of_lowest_cost_on_other_episodes():
         costs[v] = evaluate_policy(env, greedy_policy(env, v, cruise=True), 16, 100)["cost"]["mean"]
     assert speed == min(costs, key=costs.get) == 10.0
     played = evaluate_baselines(env, seed=3, episodes=16)
-    assert set(played) == {"greedy", "greedy_tuned", "random"}
+    assert set(played) == {"greedy", "greedy_tuned", "greedy_gain", "random"}
     assert played["greedy_tuned"]["speed"].eq(10.0).all()
     assert played["greedy_tuned"]["cost"].mean() < 0.9 * played["greedy"]["cost"].mean()
+    assert played["greedy_gain"]["cost"].mean() < played["greedy_tuned"]["cost"].mean()
+
+
+def test_the_baselines_add_the_planner_on_the_same_episodes():
+    env = make_env(4, seed=0, n_sensors=5, horizon=30)
+    played = evaluate_baselines(env, seed=2, episodes=4, planner=True)
+    assert set(played) == {"greedy", "greedy_tuned", "greedy_gain", "random", "planner"}
+    assert played["planner"]["seconds_per_episode"].gt(0).all()
+    env.set_seed(2)  # the planner played the episodes every heuristic played
+    again = evaluate_episodes(
+        env,
+        planner_policy(env, base_speed=played["greedy_tuned"]["speed"][0].item(), seed=2),
+        4,
+        30,
+    )
+    torch.testing.assert_close(again["cost"], played["planner"]["cost"])
