@@ -152,15 +152,15 @@ def test_meta_test_writes_the_adaptation_curve_of_mlcadrl_and_cadrl(tmp_path):
     assert other["protocol"]["tasks"] == saved["protocol"]["tasks"]
     table = (tmp_path / "meta_test_table.md").read_text().splitlines()
     speed = other["heuristics"]["greedy_tuned"]["speed"]
-    assert [row.split(" |")[0] for row in table[2:7]] == [
+    assert [row.split(" |")[0] for row in table[2:9]] == [
         "| cadrl (alpha 0.1)", "| mlcadrl (alpha 0.1)", f"| greedy_tuned ({speed:g} m/s)",
-        "| greedy", "| random",
+        "| greedy_gain", "| planner", "| greedy", "| random",
     ]  # fmt: skip
     # the table alone, from the files
     files = f"meta_test.compare=[{tmp_path}/c.json,{tmp_path}/m.json]"
     alone = meta_test_config("checkpoint=null", files, f"meta_test.output={tmp_path}/t/x.json")
     assert meta_test(alone, tmp_path) is None
-    assert (tmp_path / "t" / "meta_test_table.md").read_text().splitlines()[:7] == table[:7]
+    assert (tmp_path / "t" / "meta_test_table.md").read_text().splitlines()[:9] == table[:9]
 
 
 def compose_cadrl():
