@@ -22,7 +22,7 @@ from uav_torchrl.agents.base import Agent
 from uav_torchrl.envs import TaskSampler, UAVDataCollectionEnv
 from uav_torchrl.envs import keys as K
 from uav_torchrl.errors import check_choice, check_number, check_widths, config_scope
-from uav_torchrl.modules import SensorScorer, make_actor, make_critic
+from uav_torchrl.modules import SensorAttention, SensorScorer, make_actor, make_critic
 from uav_torchrl.objectives import TRPOLoss
 from uav_torchrl.objectives.functional import explained_variance
 from uav_torchrl.training.checkpoint import CheckpointError, load_checkpoint
@@ -287,6 +287,15 @@ class CADRL(Agent):
                     device: str | torch.device) -> nn.Module:  # fmt: skip
         # no key: the paper's actor, as checkpoints from before the option was added were built
         head, cells = actor.pop("schedule_head", "linear"), actor.pop("scorer_cells", (64, 64))
+        encoder, heads = actor.pop("encoder", "none"), actor.pop("attention_heads", 2)
+        check_choice("encoder", encoder, ("none", "attention"))
+        if encoder == "attention":
+            if mask_key is None:
+                raise ValueError("actor.encoder=attention needs the UAV env (env=uav)")
+            check_number("attention_heads", heads, 1, integer=True)
+            n_max = env.observation_spec[K.SCHEDULE_MASK].shape[-1] - 1
+            actor["encoder"] = SensorAttention(n_max, check_widths("scorer_cells", cells),
+                                               heads).to(device)  # fmt: skip
         check_choice("schedule_head", head, ("auto", "linear", "per_sensor"))
         if head == "auto":
             factorized = actor.get("discrete_head", "factorized") == "factorized"

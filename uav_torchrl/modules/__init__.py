@@ -9,12 +9,14 @@ from uav_torchrl.modules.actor import (
 )
 from uav_torchrl.modules.critic import make_critic
 from uav_torchrl.modules.networks import PolicyNetwork, make_mlp
-from uav_torchrl.modules.sensors import SensorScorer
+from uav_torchrl.modules.sensors import SensorAttention, SensorMLP, SensorScorer
 
 __all__ = [
     "JointCategorical",
     "JointCompositeDistribution",
     "PolicyNetwork",
+    "SensorAttention",
+    "SensorMLP",
     "SensorScorer",
     "action_leaves",
     "log_prob_key",

@@ -314,6 +314,7 @@ def make_actor(
     scale: ScaleType = "param",
     init_scale: float = 1.0,
     schedule_scorer: nn.Module | None = None,
+    encoder: nn.Module | None = None,
     from_root: bool = False,
     device: torch.device | str | None = None,
 ) -> ProbabilisticTensorDictSequential:
@@ -336,6 +337,9 @@ def make_actor(
         schedule_scorer: optional ``observation [*B, obs_dim] -> [*B, n - 1]`` added to the
             ``"schedule"`` head's logits of the values ``1..n-1`` (e.g.
             :class:`~uav_torchrl.modules.SensorScorer`); factorized discrete heads only.
+        encoder: optional ``(observation, mask) -> [*B, encoder.out_features]`` fed to the
+            trunk beside the observation (e.g. :class:`~uav_torchrl.modules.SensorAttention`);
+            it reads ``mask_key``.
         from_root: ``action_spec`` is an env's ``full_action_spec``, keyed from the root
             (:func:`action_leaves`).
         device: where parameters and the bounds live (the bounds are distribution arguments,
@@ -373,10 +377,13 @@ def make_actor(
             plan.categorical(key, spec)
     net = PolicyNetwork(
         observation_dim, plan.heads, trunk_cells=trunk_cells, activation=activation, scale=scale,
-        init_scale=init_scale, scorers=scorers,
+        init_scale=init_scale, scorers=scorers, encoder=encoder,
     )  # fmt: skip
+    if encoder is not None and mask_key is None:
+        raise ValueError("an actor encoder reads the schedule mask: it needs mask_key")
+    in_keys = ["observation"] if encoder is None else ["observation", mask_key]
     params = TensorDictSequential(
-        TensorModule(net, in_keys=["observation"], out_keys=net.out_keys()), *plan.masks
+        TensorModule(net, in_keys=in_keys, out_keys=net.out_keys()), *plan.masks
     )
     kwargs = {
         "in_keys": ["params"],

@@ -152,7 +152,9 @@ class GaussianParams(nn.Module):
 class PolicyNetwork(nn.Module):
     """Shared trunk, then one output layer per head (paper IV-B.1, theta^s then theta^d, theta^c).
 
-    ``forward(observation [*B, obs_dim])`` returns the heads' parameters flat, in the order of
+    ``forward(observation [*B, obs_dim])`` (and the schedule mask with an ``encoder``, e.g.
+    :class:`~uav_torchrl.modules.sensors.SensorAttention`) returns the heads' parameters flat,
+    in the order of
     :meth:`out_keys`: ``("params", name, "loc"|"scale")`` ``[*B, size]`` for a continuous head,
     ``("params", name, "logits")`` ``[*B, size]`` for a categorical one.
     """
@@ -167,15 +169,19 @@ class PolicyNetwork(nn.Module):
         scale: ScaleType = "param",
         init_scale: float = 1.0,
         scorers: dict[str, nn.Module] | None = None,
+        encoder: nn.Module | None = None,
     ) -> None:
         super().__init__()
+        # (observation, mask) -> [*B, encoder.out_features], fed to the trunk beside the observation
+        self.encoder = encoder
         self.heads = list(heads)
         names = {h.name for h in self.heads if not isinstance(h, ContinuousHead)}
         if not set(scorers or {}) <= names:
             raise ValueError(f"scorers {sorted(scorers)} must name categorical heads of {names}")
         # observation -> [*B, size - 1] scores added to a categorical head's logits 1..size-1
         self.scorers = nn.ModuleDict(scorers or {})
-        self.trunk = make_mlp(observation_dim, trunk_cells, activation=activation)
+        extra = 0 if encoder is None else encoder.out_features
+        self.trunk = make_mlp(observation_dim + extra, trunk_cells, activation=activation)
         width = list(trunk_cells)[-1]
         self.outputs = nn.ModuleDict(
             {
@@ -194,8 +200,11 @@ class PolicyNetwork(nn.Module):
             keys.extend(("params", h.name, n) for n in names)
         return keys
 
-    def forward(self, observation: Tensor) -> tuple[Tensor, ...]:
-        features = self.trunk(observation)
+    def forward(self, observation: Tensor, mask: Tensor | None = None) -> tuple[Tensor, ...]:
+        inputs = observation
+        if self.encoder is not None:
+            inputs = torch.cat([observation, self.encoder(observation, mask)], -1)
+        features = self.trunk(inputs)
         out: list[Tensor] = []
         for h in self.heads:
             value = self.outputs[h.name](features)

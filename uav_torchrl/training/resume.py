@@ -40,6 +40,8 @@ ABSENT = {
     "trainer.workers": 2,
     "agent.actor.schedule_head": "linear",
     "agent.actor.scorer_cells": [64, 64],
+    "agent.actor.encoder": "none",
+    "agent.actor.attention_heads": 2,
     "agent.q_head": "flat",  # DQN's
     "agent.discrete": "argmax",  # DDPG's
     "agent.temperature": 1.0,
