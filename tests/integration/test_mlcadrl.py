@@ -194,3 +194,16 @@ def test_meta_training_runs_on_cuda_unchanged(tmp_path):
     assert report["metrics"]["cost"]["n"] == 4
     ckpt = torch.load(tmp_path / "run" / "checkpoints" / "last.pt", weights_only=True)
     assert ckpt["iteration"] == 1
+
+
+def test_a_warm_started_meta_policy_counts_its_demonstrations_and_trains_whole_iterations(
+    tmp_path,
+):
+    # 6 envs x 10 slots: 1 round of demonstrations is 60 frames, one phase; an iteration is 2
+    Experiment(composed("agent=mlcadrl_warm", "trainer.total_frames=240",
+                        "agent.warm_start.episodes=6", "agent.warm_start.epochs=2"),
+               tmp_path / "run", name="mlcadrl_warm").run()  # fmt: skip
+    logged = read_rows(tmp_path / "run" / "metrics.csv", 10**9)
+    assert [r["frames"] for r in logged] == [60, 180, 300]  # 240 - 60 rounded up to iterations
+    assert logged[0]["warm_start/frames"] == 60 and "eval/cost" in logged[0]
+    assert [r["iteration"] for r in logged] == [0, 1, 2]

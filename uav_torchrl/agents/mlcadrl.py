@@ -59,6 +59,8 @@ class MLCADRL(Agent):
         gamma, lmbda: GAE.
         outer: :class:`~uav_torchrl.meta.MetaTRPO`'s options.
         critic_lr, critic_epochs, minibatch_size: the critic's regression (``baseline=critic``).
+        warm_start: the meta-policy cloned from the heuristic before meta-training
+            (``agent=mlcadrl_warm``; as CADRL's ``warm_start``). None: no warm start.
         device: where the networks live.
     """
 
@@ -69,7 +71,8 @@ class MLCADRL(Agent):
         first_order: bool = False, vectorize: bool = True, baseline: str = "critic",
         normalize_advantage: bool = True, gamma: float = 0.99, lmbda: float = 0.95,
         outer: dict | None = None, critic_lr: float = 1e-3, critic_epochs: int = 3,
-        minibatch_size: int = 64, device: str | torch.device = "cpu",
+        minibatch_size: int = 64, warm_start: dict | None = None,
+        device: str | torch.device = "cpu",
     ) -> None:  # fmt: skip
         super().__init__()
         if not isinstance(env, UAVDataCollectionEnv):
@@ -114,7 +117,25 @@ class MLCADRL(Agent):
         self._adapt_envs: dict[int, UAVDataCollectionEnv] = {}
         self._outer_counts = {"iterations": 0.0, "accepted": 0.0, "skipped": 0.0,
                               "backtracks": 0.0}  # fmt: skip
+        if warm_start is not None:
+            self._warm_start(warm_start)
         self._start_iteration()
+
+    def _warm_start(self, options: dict) -> None:
+        """The meta-policy (theta) cloned from the heuristic and the critic fitted to its returns
+        (:class:`~uav_torchrl.agents.warm_start.HeuristicWarmStart`), each round of
+        demonstrations on new training tasks; then the first meta-iteration's tasks."""
+        from uav_torchrl.agents.warm_start import HeuristicWarmStart  # imports CADRL's module
+
+        def new_tasks() -> None:
+            self.env.set_tasks(per_env(self.sampler.sample(self.n_tasks), self.trajectories))
+
+        with config_scope("warm_start"):
+            self.pretraining_metrics = HeuristicWarmStart(**options)(
+                self.maml.actor, self.critic, self.env, self.gamma, new_tasks
+            )
+        self.pretraining_frames = int(self.pretraining_metrics["warm_start/frames"])
+        new_tasks()
 
     # -- the trainer's protocol ---------------------------------------------------------------
     @property

@@ -217,6 +217,8 @@ class Experiment:
         every update. A resumed multi-process run starts its envs' episodes afresh."""
         t = self.cfg.trainer
         batches = max(-(-(t.total_frames - self.frames) // t.frames_per_batch), 1)
+        per_iteration = self.agent.batches_per_iteration  # whole iterations after a warm start
+        batches = -(-batches // per_iteration) * per_iteration
         common = dict(frames_per_batch=t.frames_per_batch,
                       total_frames=batches * t.frames_per_batch, device=self.cfg.device,
                       auto_register_policy_transforms=False,

@@ -1,0 +1,6 @@
+# MLCADRL whose meta-policy starts as a clone of the AoI heuristic (beyond the paper; issue 21):
+# agent=mlcadrl with the warm start of agent=cadrl_warm, its demonstrations on training tasks.
+defaults:
+  - mlcadrl
+  - warm_start: greedy_gain
+  - _self_

@@ -1,0 +1,4 @@
+# @package _global_
+# agent=mlcadrl_warm's budgets are agent=mlcadrl's.
+defaults:
+  - mlcadrl_reduced
