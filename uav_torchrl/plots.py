@@ -98,11 +98,13 @@ X_LABELS = {"frames": "collected frames", "minutes": "training minutes (this mac
 
 
 def curves(groups: dict[str, list[Path]], out: Path, metric: str = "eval/cost",
-           title: str | None = None, pdf: bool = False, x: str = "frames") -> Path:  # fmt: skip
+           title: str | None = None, pdf: bool = False, x: str = "frames",
+           log_x: bool = False, ylim: tuple[float, float] | None = None) -> Path:  # fmt: skip
     """``metric`` against frames (or, ``x="minutes"``, training wall-clock), one line per label
     (its run dirs are the seeds): the mean at the frames all of them logged, shaded by the 95%
     interval of the mean (Student's t); the heuristics (and the planner) of every run's
-    ``baselines.json`` averaged over the runs, dashed. With ``pdf`` a PDF beside the PNG."""
+    ``baselines.json`` averaged over the runs, dashed. With ``pdf`` a PDF beside the PNG, with
+    ``log_x`` a logarithmic x axis (runs of a few minutes beside runs of half an hour)."""
     if x not in X_LABELS:
         raise ValueError(f"--x {x!r}: allowed {sorted(X_LABELS)}")
     fig, ax = plt.subplots(figsize=(7, 4))
@@ -123,6 +125,10 @@ def curves(groups: dict[str, list[Path]], out: Path, metric: str = "eval/cost",
     for j, (label, values) in enumerate(heuristics.items()):
         ax.axhline(sum(values) / len(values), ls="--", color=f"C{len(groups) + j}", label=label)
     ax.set_xlabel(X_LABELS[x])
+    if log_x:
+        ax.set_xscale("log")
+    if ylim is not None:
+        ax.set_ylim(*ylim)
     ax.set_ylabel(name)
     ax.set_title(title or f"{name} against {X_LABELS[x].split(' (')[0]}")
     ax.legend(fontsize=8)
@@ -190,6 +196,9 @@ def main(argv: list[str] | None = None) -> None:
     cv.add_argument("--metric", default="eval/cost")
     cv.add_argument("--x", default="frames", choices=sorted(X_LABELS),
                     help="the x axis: collected frames or training wall-clock minutes")  # fmt: skip
+    cv.add_argument("--log-x", action="store_true", help="a logarithmic x axis")
+    cv.add_argument("--ylim", type=float, nargs=2, metavar=("LOW", "HIGH"),
+                    help="the y axis' range (e.g. to show the last percent)")  # fmt: skip
     cv.add_argument("--title")
     args = parser.parse_args(argv)
     if args.what == "curves":
@@ -215,7 +224,8 @@ def _curves_main(parser: argparse.ArgumentParser, args: argparse.Namespace) -> N
         parser.error(f"--run {bad[0]!r}: expected LABEL=DIR")
     try:
         groups = {k: run_dirs(Path(v)) for k, v in (item.split("=", 1) for item in args.run)}
-        print(curves(groups, args.out, args.metric, args.title, x=args.x))
+        print(curves(groups, args.out, args.metric, args.title, x=args.x, log_x=args.log_x,
+                     ylim=args.ylim))  # fmt: skip
     except ValueError as err:
         parser.error(str(err))
 

@@ -365,5 +365,6 @@ def test_curves_against_minutes_count_the_warm_start_before_the_loop(tmp_path):
     points, _ = mean_curve(sorted((tmp_path / "multi").iterdir()), "eval/cost", x="minutes")
     assert [p[:2] for p in points] == [(0.5, 990.0), (pytest.approx(2.0), 980.0)]
     out = tmp_path / "wallclock.png"
-    plots(["curves", "--run", f"warm={tmp_path / 'multi'}", "--x", "minutes", "--out", str(out)])
+    plots(["curves", "--run", f"warm={tmp_path / 'multi'}", "--x", "minutes", "--log-x",
+           "--ylim", "900", "1000", "--out", str(out)])  # fmt: skip
     assert out.read_bytes()[:4] == b"\x89PNG"
