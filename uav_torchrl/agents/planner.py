@@ -133,7 +133,7 @@ class LookaheadPlanner(TensorDictModuleBase):
         cfg, b = self.env.config, td.shape[0]
         gains = self.gain(s["position"], s["aoi"], s["sn_age"], s["sn_has_packet"], s["uav_age"],
                           s["uav_has_packet"], s["sensors"], s["sensor_mask"],
-                          self.rule.dc)  # fmt: skip
+                          self.rule.dc.to(td.device))  # fmt: skip
         if self.rule.schedule == "target":  # the heuristic's own upload first
             first = target_scores(s["aoi"], s["sn_has_packet"], s["sensor_mask"]).argmax(-1)
             gains = gains.scatter(-1, first[:, None], torch.inf)
