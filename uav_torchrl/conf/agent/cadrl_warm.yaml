@@ -4,4 +4,5 @@
 defaults:
   - cadrl
   - warm_start: greedy_gain
+  - override loss: trpo_finetune   # max_kl 0.02: larger steps fine-tune the clone further
   - _self_

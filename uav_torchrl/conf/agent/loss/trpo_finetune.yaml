@@ -1,0 +1,6 @@
+# TRPO for fine-tuning a cloned policy (agent=cadrl_warm's update rule): twice the paper's KL step,
+# the lever that helped after a warm start (docs/results.md, issue 21's ablation).
+defaults:
+  - trpo
+  - _self_
+max_kl: 0.02                 # epsilon, KL trust region (trpo: 0.01)
