@@ -3,6 +3,7 @@ status of bad input and no empty run folder left behind, flat multirun job folde
 plots that say what a run logged."""
 
 import os
+import re
 import subprocess
 import sys
 
@@ -36,7 +37,8 @@ def test_help_lists_the_entry_points_own_groups_with_an_example(tmp_path, module
     for group in own:
         assert group in lines, group
     assert other not in lines
-    assert ("  trpo  TRPO (Schulman et al. 2015)" in out.stdout) == (module == "train")
+    listed = re.search(r"^  trpo +TRPO \(Schulman et al. 2015\)", out.stdout, re.MULTILINE)
+    assert (listed is not None) == (module == "train")
 
 
 @pytest.mark.parametrize(

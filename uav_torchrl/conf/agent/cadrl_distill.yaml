@@ -1,4 +1,4 @@
-# CADRL distilled from the planning reference, then fine-tuned by RL (beyond the paper; issue 21):
+# CADRL distilled from the planning reference, then TRPO (beyond the paper; issue 21).
 # agent=cadrl_warm with agent/warm_start=planner on twice the demonstrations, fitted three times
 # as long (the planner's moves vary more than the heuristic's: docs/results.md).
 defaults:

@@ -1,5 +1,5 @@
-# CADRL warm-started from the AoI heuristic (beyond the paper; docs/results.md, issue 21): the actor
-# is cloned from the heuristic's actions and the critic fitted to its returns on demonstrations
+# CADRL warm-started from the AoI heuristic scheduling by gain, then TRPO (beyond the paper; issue 21).
+# The actor is cloned from the heuristic's actions and the critic fitted to its returns on demonstrations
 # played in the training env (their frames count in the budget), then RL fine-tunes both.
 defaults:
   - cadrl

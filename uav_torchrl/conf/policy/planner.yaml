@@ -1,4 +1,5 @@
-# The planning reference (agents/planner.py): at every slot, candidate first actions (fly toward
+# The planning reference: a rollout lookahead over the gain heuristic on the env's own state.
+# At every slot (agents/planner.py), candidate first actions (fly toward
 # one of the `targets` SNs the AoI heuristic ranks first, at each of `speeds`) each followed by
 # the base policy (the cruising AoI heuristic at `base_speed`, scheduling by `schedule`) for
 # `horizon` slots over `samples` sampled futures; the lowest mean cost is played.

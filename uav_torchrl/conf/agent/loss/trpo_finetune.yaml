@@ -1,5 +1,5 @@
-# TRPO for fine-tuning a cloned policy (agent=cadrl_warm's update rule): twice the paper's KL step,
-# the lever that helped after a warm start (docs/results.md, issue 21's ablation).
+# TRPO with twice the paper's KL step, for fine-tuning a cloned policy (agent=cadrl_warm).
+# The lever that helped after a warm start (docs/results.md, issue 21's ablation).
 defaults:
   - trpo
   - _self_
