@@ -34,7 +34,7 @@ from uav_torchrl.errors import EXIT_BAD_INPUT, EXIT_DIVERGED, TrainingDivergedEr
 CONF_DIR = Path(__file__).resolve().parent / "conf"
 log = logging.getLogger("uav_torchrl")
 # What a run dir holds before the run has produced anything: a failed start removes such a dir.
-_START_ONLY = {".hydra", "wandb", "csv"}
+_START_ONLY = {".hydra", "wandb", "csv", "tensorboard"}
 
 
 def group_options(group: str) -> list[tuple[str, str]]:

@@ -36,7 +36,8 @@ def composed(*overrides):
         ["agent.actor.schedule_head=linear"], ["agent.actor.schedule_head=per_sensor"],
         ["agent.loss.kl_constraint=per_head"], ["agent.loss.fvp=double_backprop"],
         ["env=gym"], ["env=gym", "env.id=Pendulum-v1"], ["trainer=paper"], ["trainer=default"],
-        ["logger=csv"], ["logger=wandb"], ["agent=dqn"], ["agent=ddpg"], ["agent=pdqn"],
+        ["logger=csv"], ["logger=wandb"], ["logger=tensorboard"], ["agent=dqn"], ["agent=ddpg"],
+        ["agent=pdqn"],
         ["agent=mpdqn"], ["agent=dqn", "agent/target=hard"], ["agent=ddpg", "trainer=paper"],
         ["agent=dqn", "agent.schedule_head=linear"], ["agent=pdqn", "agent.schedule_head=linear"],
         ["agent=ddpg", "agent.schedule_head=linear"],
@@ -368,3 +369,17 @@ def test_curves_against_minutes_count_the_warm_start_before_the_loop(tmp_path):
     plots(["curves", "--run", f"warm={tmp_path / 'multi'}", "--x", "minutes", "--log-x",
            "--ylim", "900", "1000", "--out", str(out)])  # fmt: skip
     assert out.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_tensorboard_logger_writes_the_same_metric_names_under_the_run_dir(tmp_path):
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    run(tmp_path, base=[*SMALL[:-1], "logger=tensorboard"]).run()
+    events = sorted((tmp_path / "run" / "tensorboard").rglob("events.out.tfevents.*"))
+    assert events, list((tmp_path / "run").rglob("*"))
+    scalars = EventAccumulator(str(events[0].parent)).Reload()
+    tags = set(scalars.Tags()["scalars"])
+    rows = read_rows(tmp_path / "run" / "metrics.csv", 10**9)
+    assert {"train/reward", "loss/kl", "eval/cost"} <= tags
+    assert tags == {k for r in rows for k in r} - {"frames", "iteration"}
+    assert [e.step for e in scalars.Scalars("eval/cost")] == [2000, 4000]  # against frames

@@ -2,7 +2,9 @@
 
 Metric names are stable across agents (``train/``, ``loss/``, ``eval/``, ``time/``) and are
 logged against collected frames. ``logger=wandb`` runs wandb offline with every file under the
-run dir; ``logger=csv`` uses TorchRL's CSVLogger; ``logger=none`` keeps only ``metrics.csv``.
+run dir; ``logger=csv`` uses TorchRL's CSVLogger; ``logger=tensorboard`` TorchRL's
+TensorboardLogger (event files under ``<run dir>/tensorboard``); ``logger=none`` keeps only
+``metrics.csv``.
 """
 
 from __future__ import annotations
@@ -12,9 +14,9 @@ import os
 from pathlib import Path
 from typing import Any
 
-from torchrl.record.loggers import CSVLogger, Logger, WandbLogger
+from torchrl.record.loggers import CSVLogger, Logger, TensorboardLogger, WandbLogger
 
-BACKENDS = ("wandb", "csv", "none")
+BACKENDS = ("wandb", "csv", "tensorboard", "none")
 
 
 def make_backend(
@@ -30,7 +32,7 @@ def make_backend(
     """The dashboard logger of ``logger.backend``.
 
     Args:
-        backend: ``wandb``, ``csv`` or ``none``.
+        backend: ``wandb``, ``csv``, ``tensorboard`` or ``none``.
         run_dir: the run's output folder; wandb's files, cache and config stay below it.
         exp_name: the run's name on the dashboard.
         config: the resolved run config, recorded by wandb.
@@ -44,6 +46,8 @@ def make_backend(
         return None
     if backend == "csv":
         return CSVLogger(exp_name=exp_name, log_dir=str(run_dir / "csv"))
+    if backend == "tensorboard":  # <run dir>/tensorboard/<exp_name>/events.out.tfevents.*
+        return TensorboardLogger(exp_name=exp_name, log_dir=str(run_dir / "tensorboard"))
     if mode not in ("offline", "online"):
         raise ValueError(f"logger.mode={mode!r} is not one of ['offline', 'online']")
     # wandb.init(dir=D) writes its runs to D/wandb: with D the run dir they land in
@@ -106,6 +110,8 @@ class MetricsLogger:
         experiment = getattr(self.backend, "experiment", None)
         if isinstance(self.backend, WandbLogger) and experiment is not None:
             experiment.finish()
+        elif isinstance(self.backend, TensorboardLogger) and experiment is not None:
+            experiment.close()  # flushes the event file
 
 
 def read_rows(path: Path, up_to_iteration: int) -> list[dict[str, Any]]:
