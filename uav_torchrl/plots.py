@@ -110,6 +110,8 @@ def curves(groups: dict[str, list[Path]], out: Path, metric: str = "eval/cost",
     fig, ax = plt.subplots(figsize=(7, 4))
     heuristics: dict[str, list[float]] = {}
     name = metric.split("/", 1)[-1]
+    for label, runs in groups.items():
+        same_config(label, runs)
     for i, (label, runs) in enumerate(groups.items()):
         points, n = mean_curve(runs, metric, x)
         where, mean, half = zip(*points, strict=True)
@@ -133,6 +135,24 @@ def curves(groups: dict[str, list[Path]], out: Path, metric: str = "eval/cost",
     ax.set_title(title or f"{name} against {X_LABELS[x].split(' (')[0]}")
     ax.legend(fontsize=8)
     return save_figure(fig, ax, out, pdf)
+
+
+def same_config(label: str, runs: list[Path]) -> None:
+    """Raises a ``ValueError`` naming the keys in which the runs of one curve differ beyond the
+    seed (their ``.hydra/overrides.yaml``, as ``report`` labels runs): a curve averages seeds
+    of one configuration, never, say, a study's TRPO and PPO jobs. Runs without Hydra's record
+    are taken as they are."""
+    from uav_torchrl.report import overrides_of  # report draws with this module
+
+    configs = [set(overrides_of(d)[0]) for d in runs if (d / ".hydra" / "overrides.yaml").is_file()]
+    if len({frozenset(c) for c in configs}) < 2:
+        return
+    common = set.intersection(*configs)
+    keys = sorted({o.lstrip("+~").partition("=")[0] for c in configs for o in c - common})
+    raise ValueError(
+        f"--run {label}: its runs differ beyond the seed in {keys}; give each configuration its "
+        "own --run LABEL=DIR (python -m uav_torchrl.report labels them by their overrides)"
+    )
 
 
 def save_figure(fig, ax, out: Path, pdf: bool = False) -> Path:

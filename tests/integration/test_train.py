@@ -383,3 +383,26 @@ def test_tensorboard_logger_writes_the_same_metric_names_under_the_run_dir(tmp_p
     assert {"train/reward", "loss/kl", "eval/cost"} <= tags
     assert tags == {k for r in rows for k in r} - {"frames", "iteration"}
     assert [e.step for e in scalars.Scalars("eval/cost")] == [2000, 4000]  # against frames
+
+
+def test_a_curve_refuses_runs_whose_configs_differ_beyond_the_seed(tmp_path):
+    from uav_torchrl.plots import main as plots
+
+    study = tmp_path / "ablation_loss"
+    for job, (loss, seed) in enumerate((("trpo", 0), ("ppo", 0), ("trpo", 1))):
+        d = study / f"{job}_agent-loss={loss},seed={seed}"
+        (d / ".hydra").mkdir(parents=True)
+        (d / ".hydra" / "overrides.yaml").write_text(
+            f"- agent/loss={loss}\n- seed={seed}\n- logger=csv\n"
+        )
+        (d / "metrics.csv").write_text("frames,iteration,eval/cost\n1000,1,1200.0\n")
+    out = tmp_path / "c.png"
+    with pytest.raises(SystemExit):  # before: TRPO and PPO pooled as three seeds of one curve
+        plots(["curves", "--run", f"trpo={study}", "--out", str(out)])
+    one = tmp_path / "trpo_only"
+    one.mkdir()
+    for d in sorted(study.iterdir()):
+        if "trpo" in d.name:
+            (one / d.name).symlink_to(d)
+    plots(["curves", "--run", f"trpo={one}", "--out", str(out)])  # seeds of one config: fine
+    assert out.is_file()
