@@ -5,7 +5,8 @@ The learning curve shows the evaluated metric (default ``eval/cost``) and the tr
 metric against collected frames, with the baselines of ``RUN_DIR/baselines.json`` (written by
 the train entry point) as horizontal lines. ``curves`` puts several agents in one figure (the
 paper's Fig. 3): per label the mean and 95% interval over its runs (a run dir, or a multirun
-dir whose job folders are its seeds), and the heuristics of the runs' ``baselines.json``.
+dir whose job folders are its seeds; runs that differ beyond the seed are refused), and the
+heuristics of the runs' ``baselines.json``; ``--x minutes`` puts training wall-clock on the x axis.
 """
 
 from __future__ import annotations
