@@ -250,16 +250,13 @@ class CADRL(Agent):
         if init_from:
             self._initialize_from(Path(init_from))
         if warm_start is not None:
-            from uav_torchrl.agents.warm_start import HeuristicWarmStart  # imports fit_critic
+            from uav_torchrl.agents.warm_start import run_warm_start  # imports fit_critic
 
             def new_tasks() -> None:  # domain randomisation: every round plays new tasks
                 env.set_tasks(self.sampler.sample(env.num_envs))
 
-            with config_scope("warm_start"):
-                self.pretraining_metrics = HeuristicWarmStart(**warm_start)(
-                    self.actor, self.critic, env, gamma, new_tasks if self.sampler else None
-                )
-            self.pretraining_frames = int(self.pretraining_metrics["warm_start/frames"])
+            run_warm_start(self, warm_start, self.actor, self.critic, env, gamma,
+                           new_tasks if self.sampler else None)  # fmt: skip
 
     def _initialize_from(self, run: Path) -> None:
         """Copies the actor (and a trained critic) of another run's checkpoint."""

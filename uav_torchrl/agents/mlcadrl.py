@@ -125,16 +125,13 @@ class MLCADRL(Agent):
         """The meta-policy (theta) cloned from the heuristic and the critic fitted to its returns
         (:class:`~uav_torchrl.agents.warm_start.HeuristicWarmStart`), each round of
         demonstrations on new training tasks; then the first meta-iteration's tasks."""
-        from uav_torchrl.agents.warm_start import HeuristicWarmStart  # imports CADRL's module
+        from uav_torchrl.agents.warm_start import run_warm_start  # imports CADRL's module
 
         def new_tasks() -> None:
             self.env.set_tasks(per_env(self.sampler.sample(self.n_tasks), self.trajectories))
 
-        with config_scope("warm_start"):
-            self.pretraining_metrics = HeuristicWarmStart(**options)(
-                self.maml.actor, self.critic, self.env, self.gamma, new_tasks
-            )
-        self.pretraining_frames = int(self.pretraining_metrics["warm_start/frames"])
+        run_warm_start(self, options, self.maml.actor, self.critic, self.env, self.gamma,
+                       new_tasks)  # fmt: skip
         new_tasks()
 
     # -- the trainer's protocol ---------------------------------------------------------------

@@ -25,6 +25,7 @@ from tensordict.nn import TensorDictModuleBase
 from torch import Tensor
 
 from uav_torchrl.agents.heuristics import (
+    GREEDY_IN_KEYS,
     GreedyAoI,
     UplinkGain,
     greedy_policy,
@@ -107,8 +108,7 @@ class LookaheadPlanner(TensorDictModuleBase):
         self.seed = seed + LOOKAHEAD_SEED_OFFSET
         self.rule = GreedyAoI(cfg, base_speed, cruise=True, schedule=schedule)
         self.gain = UplinkGain(cfg)
-        self.in_keys = [K.POSITION, K.SPEED, K.HEADING, K.AOI, K.SN_AGE, K.SN_HAS_PACKET,
-                        K.UAV_AGE, K.UAV_HAS_PACKET, K.SENSORS, K.SENSOR_MASK, K.T]  # fmt: skip
+        self.in_keys = [*GREEDY_IN_KEYS, K.T]
         self.out_keys = [K.MOVE, K.SCHEDULE, K.OFFLOAD]
         self._sim: LookaheadEnv | None = None
 

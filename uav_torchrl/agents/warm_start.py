@@ -25,7 +25,9 @@ from uav_torchrl.envs import keys as K
 from uav_torchrl.errors import ConfigError, check_number, config_scope
 from uav_torchrl.objectives.heads import head_log_probs, policy_heads
 
-# The planner's options a warm start takes (its base policy is the heuristic cloned otherwise).
+# The heuristic's and the planner's options a warm start takes (the planner's base policy is
+# the heuristic).
+HEURISTIC_OPTIONS = ("speed", "cruise", "schedule")
 PLANNER_OPTIONS = ("horizon", "samples", "targets", "uploads", "speeds")
 # What the cloned actor reads and the heuristic's actions it is fitted to.
 _KEYS = [K.OBSERVATION, K.SCHEDULE_MASK, K.MOVE, K.SCHEDULE, K.OFFLOAD]
@@ -58,6 +60,26 @@ def demonstrations(env: UAVDataCollectionEnv, policy: nn.Module, episodes: int, 
         rounds.append(rollout.select(*_KEYS).set("return_to_go", returns))
         costs.append(-rollout.get(("next", K.REWARD)).sum((-2, -1)))
     return torch.cat(rounds).reshape(-1), torch.cat(costs)
+
+
+def _options(field: str, given: dict, allowed: tuple[str, ...], policy: str) -> dict:
+    """``given`` as a plain dict; a key outside ``allowed`` is a :class:`ConfigError`."""
+    unknown = sorted(set(given) - set(allowed))
+    if unknown:
+        raise ConfigError(field, unknown, f"{', '.join(allowed)} (those of policy={policy})",
+                          "names unknown options")  # fmt: skip
+    return dict(given)
+
+
+def run_warm_start(agent, options: dict, actor: nn.Module, critic: nn.Module, env, gamma: float,
+                   before_round: Callable[[], None] | None = None) -> None:  # fmt: skip
+    """Runs :class:`HeuristicWarmStart` of ``options`` (errors named ``warm_start.<field>``) on
+    an agent's ``actor`` and ``critic`` and records its frames and metrics on ``agent``
+    (:attr:`~uav_torchrl.agents.base.Agent.pretraining_frames`)."""
+    with config_scope("warm_start"):
+        metrics = HeuristicWarmStart(**options)(actor, critic, env, gamma, before_round)
+    agent.pretraining_metrics = metrics
+    agent.pretraining_frames = int(metrics["warm_start/frames"])
 
 
 class HeuristicWarmStart:
@@ -94,24 +116,14 @@ class HeuristicWarmStart:
         check_number("minibatch_size", minibatch_size, 1, integer=True)
         check_number("move_weight", move_weight, 0.0, high_open=True)
         check_number("move_scale", move_scale, 0.0, low_open=True, high_open=True)
-        heuristic = dict(heuristic or {})
-        unknown = sorted(set(heuristic) - {"speed", "cruise", "schedule"})
-        if unknown:
-            raise ConfigError("heuristic", unknown, "speed, cruise and schedule (those of "
-                              "policy=greedy)", "names unknown options")  # fmt: skip
-        planner = None if planner is None else dict(planner)
-        unknown = sorted(set(planner or {}) - set(PLANNER_OPTIONS))
-        if unknown:
-            raise ConfigError("planner", unknown, f"{', '.join(PLANNER_OPTIONS)} (those of "
-                              "policy=planner)", "names unknown options")  # fmt: skip
-        check_number("seed", seed, 0, MAX_PLANNER_SEED - TEACHER_SEED_OFFSET - 1, integer=True)
-        self.planner, self.seed = planner, seed
-        self.heuristic, self.episodes, self.epochs, self.lr = heuristic, episodes, epochs, lr
-        self.minibatch_size, self.move_weight, self.move_scale = (
-            minibatch_size,
-            move_weight,
-            move_scale,
+        self.heuristic = _options("heuristic", heuristic or {}, HEURISTIC_OPTIONS, "greedy")
+        self.planner = (
+            None if planner is None else _options("planner", planner, PLANNER_OPTIONS, "planner")
         )
+        check_number("seed", seed, 0, MAX_PLANNER_SEED - TEACHER_SEED_OFFSET - 1, integer=True)
+        self.seed, self.episodes, self.epochs, self.lr = seed, episodes, epochs, lr
+        self.minibatch_size, self.move_weight = minibatch_size, move_weight
+        self.move_scale = move_scale
 
     def __call__(self, actor: nn.Module, critic: nn.Module, env, gamma: float,
                  before_round: Callable[[], None] | None = None) -> dict[str, float]:  # fmt: skip
