@@ -21,6 +21,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from uav_torchrl.agents.base import Agent
 from uav_torchrl.cli import entry_point
+from uav_torchrl.components import make_agent
 from uav_torchrl.errors import config_scope
 from uav_torchrl.training.checkpoint import CheckpointError, config_mismatch, load_checkpoint
 from uav_torchrl.training.evaluation import evaluate_policy, evaluation_report, format_table
@@ -44,7 +45,7 @@ def load_agent(checkpoint: Path, env_overrides: list[str], device: str,
         [o.removeprefix("env.") for o in env_overrides if o.startswith("env.")]))  # fmt: skip
     with config_scope("env"):  # the agent's own layout (an MLCADRL agent needs its I x K envs)
         env = instantiate(env_cfg, batch_size=[saved.trainer.num_envs], seed=seed, device=device)
-    agent = instantiate(saved.agent, env=env, device=device, **fresh_networks(saved.agent, payload))
+    agent = make_agent(saved.agent, env=env, device=device, **fresh_networks(saved.agent, payload))
     try:
         agent.load_checkpoint_state(payload["agent"])
     except (RuntimeError, KeyError, ValueError) as err:  # ValueError: TorchRL losses' params

@@ -45,8 +45,8 @@ def test_help_lists_the_entry_points_own_groups_with_an_example(tmp_path, module
     ("args", "message"),
     [
         (["agent.loss.max_kl=-1"], "agent.loss.max_kl=-1 out of range: allowed a number in (0,"),
-        (["agent.actor.trunk_cells=abc"],
-         "agent.actor.trunk_cells='abc' is invalid: allowed a list of positive ints"),
+        (["agent.actor.trunk.cells=abc"],
+         "agent.actor.trunk.cells='abc' is invalid: allowed a list of positive ints"),
         (["env.solar_prob=1.5"], "env.solar_prob=1.5 out of range: allowed [0, 1]"),
         (["trainer.num_envs=0"], "trainer.num_envs=0 out of range: allowed an int in [1, inf)"),
         (["resume=missing"], "checkpoint missing/checkpoints/last.pt does not exist"),

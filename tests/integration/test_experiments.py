@@ -9,7 +9,7 @@ import pytest
 from uav_torchrl.experiments import common, task_change
 from uav_torchrl.experiments.common import mean_ci
 
-TINY = ["agent.actor.trunk_cells=[16]", "agent.actor.scorer_cells=[8]", "agent.critic.cells=[16]",
+TINY = ["agent.actor.trunk.cells=[16]", "agent.actor.scorer_cells=[8]", "agent.critic.cells=[16]",
         "trainer.compile_policy=false"]  # fmt: skip
 
 

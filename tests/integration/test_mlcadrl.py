@@ -17,7 +17,7 @@ TINY = [
     "env.n_sensors=3", "env.max_sensors=4", "env.horizon=10",
     "agent.tasks.n_min=2", "agent.tasks.n_max=4", "agent.tasks_per_iteration=3",
     "agent.trajectories=2", "agent.test_tasks.count=2", "trainer.eval_episodes=4",
-    "trainer.eval_interval=1", "agent.actor.trunk_cells=[16]", "agent.actor.scorer_cells=[8]",
+    "trainer.eval_interval=1", "agent.actor.trunk.cells=[16]", "agent.actor.scorer_cells=[8]",
     "agent.critic.cells=[16]",
 ]  # fmt: skip
 
@@ -168,7 +168,7 @@ def compose_cadrl():
         return compose("config", overrides=[
             "agent=cadrl", "trainer=smoke", "logger=none", "compare_baselines=false",
             "env.n_sensors=3", "env.max_sensors=4", "env.horizon=10", "trainer.total_frames=100",
-            "trainer.frames_per_batch=100", "agent.actor.trunk_cells=[16]",
+            "trainer.frames_per_batch=100", "agent.actor.trunk.cells=[16]",
             "agent.critic.cells=[16]",
         ])  # fmt: skip
 

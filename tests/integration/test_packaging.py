@@ -49,7 +49,7 @@ def test_wheel_install_runs_train_evaluate_and_plots_from_another_directory(inst
     )
     assert where.stdout.startswith(str(installed)), where  # the wheel, not the checkout
     small = ["trainer=smoke", "trainer.total_frames=2000", "env.n_sensors=5", "env.kernel=torch",
-             "agent.actor.trunk_cells=[32]", "agent.critic.cells=[32]", "logger=none"]  # fmt: skip
+             "agent.actor.trunk.cells=[32]", "agent.critic.cells=[32]", "logger=none"]  # fmt: skip
     train = run(installed, tmp_path, python, "-m", "uav_torchrl.train", *small,
                 "hydra.run.dir=run")  # fmt: skip
     assert train.returncode == 0, train.stderr

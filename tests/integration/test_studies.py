@@ -23,7 +23,7 @@ from uav_torchrl.training.resume import with_resumable_keys
 
 STUDIES = sorted(p.stem for p in (CONF_DIR / "experiment").glob("*.yaml"))
 # CADRL at its smallest: 2000 frames, 4 evaluation episodes, N = 5
-NETS = ["agent.actor.trunk_cells=[32,32]", "agent.critic.cells=[32]", "env.n_sensors=5"]
+NETS = ["agent.actor.trunk.cells=[32,32]", "agent.critic.cells=[32]", "env.n_sensors=5"]
 TINY = [*NETS, "trainer.total_frames=2000"]
 
 

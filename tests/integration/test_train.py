@@ -19,7 +19,7 @@ from uav_torchrl.training.checkpoint import CheckpointError
 from uav_torchrl.training.experiment import Experiment
 from uav_torchrl.training.logging import read_rows
 
-NETS = ["trainer=smoke", "agent.actor.trunk_cells=[32,32]", "agent.critic.cells=[32]"]
+NETS = ["trainer=smoke", "agent.actor.trunk.cells=[32,32]", "agent.critic.cells=[32]"]
 SMALL = [*NETS, "env.n_sensors=5", "logger=none"]
 
 
@@ -191,7 +191,7 @@ def test_resume_takes_the_run_config_and_rejects_other_values(tmp_path):
     assert checkpoint["iteration"] == 1
     assert cfg.trainer.total_frames == 3000 and cfg.logger.backend == "csv"  # may change
     assert cfg.env.n_sensors == 5 and cfg.trainer.frames_per_batch == 1000  # the run's own
-    assert cfg.agent.actor.trunk_cells == [32, 32]
+    assert cfg.agent.actor.trunk.cells == [32, 32]
     Experiment(cfg, tmp_path / "unused").run()
     assert not (tmp_path / "unused").exists()
     assert read_rows(tmp_path / "run" / "metrics.csv", 10**9)[-1]["frames"] == 3000

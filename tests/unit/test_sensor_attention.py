@@ -36,7 +36,7 @@ def test_padded_sensors_take_no_attention_and_the_order_of_the_sensors_does_not_
 
 def test_the_actor_with_the_encoder_acts_and_names_bad_options(tmp_path):
     env = make_env(2, n_sensors=4)
-    cfg = composed("agent.actor.encoder=attention", "agent.actor.trunk_cells=[16]",
+    cfg = composed("agent.actor.encoder=attention", "agent.actor.trunk.cells=[16]",
                    "agent.actor.scorer_cells=[8]")  # fmt: skip
     agent = instantiate(cfg.agent, env=env, device="cpu")
     assert env.full_action_spec.is_in(env.rollout(3, agent.policy)[:, -1].select(*env.action_keys))

@@ -8,6 +8,7 @@ actor heads, the critic by Adam regression on GAE targets in minibatches) or :cl
 from __future__ import annotations
 
 from collections.abc import Callable
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -19,10 +20,20 @@ from torchrl.envs import EnvBase
 from torchrl.objectives import ClipPPOLoss, ValueEstimators
 
 from uav_torchrl.agents.base import Agent
+from uav_torchrl.components import build
 from uav_torchrl.envs import TaskSampler, UAVDataCollectionEnv
 from uav_torchrl.envs import keys as K
-from uav_torchrl.errors import check_choice, check_number, check_widths, config_scope
-from uav_torchrl.modules import SensorAttention, SensorScorer, make_actor, make_critic
+from uav_torchrl.errors import ConfigError, check_choice, check_number, check_widths, config_scope
+from uav_torchrl.modules import (
+    GaussianParams,
+    SensorAttention,
+    SensorScorer,
+    as_critic,
+    make_actor,
+    make_critic,
+    make_logits,
+    make_trunk,
+)
 from uav_torchrl.objectives import TRPOLoss
 from uav_torchrl.objectives.functional import explained_variance
 from uav_torchrl.training.checkpoint import CheckpointError, load_checkpoint
@@ -235,8 +246,8 @@ class CADRL(Agent):
         mask_key = K.SCHEDULE_MASK if K.SCHEDULE_MASK in env.observation_spec else None
         with config_scope("actor"):
             self.actor = self._make_actor(env, obs_dim, mask_key, dict(actor or {}), device)
-        with config_scope("critic"):
-            self.critic = make_critic(obs_dim, device=device, **(critic or {}))
+        self.critic = as_critic(build(critic, make_critic, "critic", observation_dim=obs_dim),
+                                device)  # fmt: skip
         with config_scope("loss"):
             self.rule = loss(actor=self.actor, critic=self.critic, gamma=gamma, lmbda=lmbda)
         self.sampler: TaskSampler | None = None
@@ -284,6 +295,17 @@ class CADRL(Agent):
                     device: str | torch.device) -> nn.Module:  # fmt: skip
         # no key: the paper's actor, as checkpoints from before the option was added were built
         head, cells = actor.pop("schedule_head", "linear"), actor.pop("scorer_cells", (64, 64))
+        if "trunk" in actor:  # a component (agent.actor.trunk), or the default's options
+            actor["trunk"] = partial(build, actor["trunk"], make_trunk, "trunk")
+        given = dict(actor.pop("heads", None) or {})  # agent.actor.heads.<kind>: components
+        if set(given) - {"continuous", "categorical"}:
+            raise ConfigError("heads", sorted(given), "the kinds continuous, categorical",
+                              "names an unknown kind")  # fmt: skip
+        defaults = {"continuous": partial(GaussianParams, scale=actor.pop("scale", "param"),
+                                          init_scale=actor.pop("init_scale", 1.0)),
+                    "categorical": make_logits}  # fmt: skip
+        actor["heads"] = {kind: partial(build, given.get(kind), default, f"heads.{kind}")
+                          for kind, default in defaults.items()}  # fmt: skip
         encoder, heads = actor.pop("encoder", "none"), actor.pop("attention_heads", 2)
         check_choice("encoder", encoder, ("none", "attention"))
         if encoder == "attention":

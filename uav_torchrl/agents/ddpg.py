@@ -22,7 +22,12 @@ from torch import Tensor, nn
 from torchrl.envs import EnvBase
 from torchrl.objectives import DDPGLoss, ValueEstimators
 
-from uav_torchrl.agents.offpolicy import OffPolicyAgent, exploration_schedule, gaussian_noise
+from uav_torchrl.agents.offpolicy import (
+    OffPolicyAgent,
+    exploration_factory,
+    gaussian,
+    unit_box,
+)
 from uav_torchrl.agents.spaces import box_leaf, resolve_schedule_head, uav_config, uav_only
 from uav_torchrl.envs import keys as K
 from uav_torchrl.errors import check_choice, check_number, check_widths, config_scope
@@ -137,8 +142,7 @@ class DDPG(OffPolicyAgent):
         check_choice("discrete", discrete, ("argmax", "gumbel"))
         cfg = uav_config(env)
         obs_dim = env.observation_spec[K.OBSERVATION].shape[-1]
-        with config_scope("exploration"):
-            s = exploration_schedule(**exploration)
+        s = exploration_factory(exploration, gaussian, "exploration")
         head = resolve_schedule_head(schedule_head, env)  # linear on a gymnasium task
         check_choice("critic_schedule_head", critic_schedule_head, ("per_sensor", "linear"))
         if cfg is None:
@@ -172,17 +176,17 @@ class DDPG(OffPolicyAgent):
             return make_mlp(inputs, cells, out_features=outputs, activation=activation,
                             device=device)  # fmt: skip
 
-    def _tanh_actor(self, net: nn.Module, size: int, schedule: dict, decode: nn.Module,
-                    device: str | torch.device) -> nn.Module:  # fmt: skip
+    def _tanh_actor(self, net: nn.Module, size: int, schedule: Callable[..., nn.Module],
+                    decode: nn.Module, device: str | torch.device) -> nn.Module:  # fmt: skip
         """``net``'s vector squashed into ``[-1, 1]``, the Gaussian noise on it and ``decode``
         (the env's action from it): the acting policy."""
         self.actor_network = TensorModule(TanhMLP(net), in_keys=[K.OBSERVATION],
                                           out_keys=[RELAXED])  # fmt: skip
-        self.noise = gaussian_noise(size, RELAXED, schedule, device)
+        self.noise = schedule(spec=unit_box(size, device), action_key=RELAXED, device=device)
         return TensorDictSequential(self.actor_network, self.noise, decode)
 
     def _box_actor(self, env: EnvBase, obs_dim: int, cells: list[int], activation: str,
-                   discrete: str, schedule: dict,
+                   discrete: str, schedule: Callable[..., nn.Module],
                    device: str | torch.device) -> tuple[nn.Module, int]:  # fmt: skip
         """A gymnasium ``Box`` task: the tanh actor's unit vector, the Gaussian noise on it, and
         its scaling into the task's bounds; returns the acting policy and the vector's size."""
@@ -196,7 +200,7 @@ class DDPG(OffPolicyAgent):
 
     def _uav_actor(self, cfg, obs_dim: int, cells: list[int], activation: str,
                    schedule_head: str, scorer_cells: list[int], discrete: str,
-                   temperature: float, schedule: dict,
+                   temperature: float, schedule: Callable[..., nn.Module],
                    device: str | torch.device) -> tuple[nn.Module, int]:  # fmt: skip
         """The UAV task's relaxed vector (``discrete``: its argmax or Gumbel one-hots), the
         noise and the decoder; returns the acting policy and the vector's size."""
@@ -216,7 +220,7 @@ class DDPG(OffPolicyAgent):
                                in_keys=[MOVE_UNIT, LOGITS, K.SCHEDULE_MASK],
                                out_keys=[RELAXED])  # fmt: skip
         self.actor_network = TensorDictSequential(head, one_hot)
-        self.noise = gaussian_noise(2, MOVE_UNIT, schedule, device)
+        self.noise = schedule(spec=unit_box(2, device), action_key=MOVE_UNIT, device=device)
         self.buffer_keys = (RELAXED, K.SCHEDULE_MASK, ("next", K.SCHEDULE_MASK))
         return TensorDictSequential(head, self.noise, one_hot, decode), decoder.size
 
@@ -237,9 +241,6 @@ class DDPG(OffPolicyAgent):
         out = self.loss(sample)  # the actor's loss holds the critic, the TD target is detached
         self._optimize(out["loss_value"] + out["loss_actor"])
         return {k: out[k].detach() for k in ("loss_value", "loss_actor")}
-
-    def exploration_metrics(self) -> dict[str, float]:
-        return {"train/sigma": float(self.noise.sigma)}
 
     def optimizers(self) -> dict[str, torch.optim.Optimizer]:
         return {"actor": self.actor_opt, "critic": self.critic_opt}

@@ -15,11 +15,11 @@ from tensordict.nn import TensorDictSequential
 from torch import Tensor
 from torchrl.data import Categorical
 from torchrl.envs import EnvBase
-from torchrl.modules import EGreedyModule, QValueModule
+from torchrl.modules import QValueModule
 from torchrl.modules.models import DuelingMlpDQNet
 from torchrl.objectives import DQNLoss, ValueEstimators
 
-from uav_torchrl.agents.offpolicy import OffPolicyAgent, exploration_schedule
+from uav_torchrl.agents.offpolicy import OffPolicyAgent, egreedy, exploration_factory
 from uav_torchrl.agents.spaces import discrete_leaf, resolve_schedule_head, uav_config, uav_only
 from uav_torchrl.envs import UAVEnvConfig
 from uav_torchrl.envs import keys as K
@@ -107,10 +107,9 @@ class DQN(OffPolicyAgent):
             QValueModule(action_space="categorical", action_mask_key=mask_key,
                          out_keys=[INDEX, "action_value", "chosen_action_value"]),
         )  # fmt: skip
-        with config_scope("exploration"):
-            schedule = exploration_schedule(**exploration)
-        self.egreedy = EGreedyModule(Categorical(n), **schedule, action_key=INDEX,
-                                     action_mask_key=mask_key, device=device)  # fmt: skip
+        explore = exploration_factory(exploration, egreedy, "exploration")
+        self.egreedy = explore(spec=Categorical(n), action_key=INDEX, action_mask_key=mask_key,
+                               device=device)  # fmt: skip
         self.exploration = (self.egreedy,)
         policy = TensorDictSequential(self.q_network, self.egreedy, decode)
         self.loss = DQNLoss(self.q_network, loss_function=loss_function, delay_value=True,
@@ -140,9 +139,6 @@ class DQN(OffPolicyAgent):
         loss = self.loss(sample)["loss"]
         self._optimize(loss)
         return {"loss_value": loss.detach()}
-
-    def exploration_metrics(self) -> dict[str, float]:
-        return {"train/epsilon": float(self.egreedy.eps)}
 
     def optimizers(self) -> dict[str, torch.optim.Optimizer]:
         return {"q": self.optimizer}

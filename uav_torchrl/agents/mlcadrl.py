@@ -23,6 +23,7 @@ from torchrl.envs import EnvBase
 
 from uav_torchrl.agents.base import Agent
 from uav_torchrl.agents.cadrl import CADRL, fit_critic
+from uav_torchrl.components import build
 from uav_torchrl.envs import Task, TaskSampler, UAVDataCollectionEnv, UAVEnvConfig
 from uav_torchrl.envs import keys as K
 from uav_torchrl.errors import ConfigError, check_bool, check_choice, check_number, config_scope
@@ -34,7 +35,7 @@ from uav_torchrl.meta.adaptation import (
     phase_batch,
 )
 from uav_torchrl.meta.trpo import SKIPS
-from uav_torchrl.modules import make_critic
+from uav_torchrl.modules import as_critic, make_critic
 
 log = logging.getLogger(__name__)
 SKIP_WARNING = 0.05  # warn when a run skips more than this share of its outer steps
@@ -99,8 +100,8 @@ class MLCADRL(Agent):
         self.maml.set_phase_rows(env.num_envs * env.max_episode_steps)
         with config_scope("outer"):
             self.outer = MetaTRPO(**(outer or {}))
-        with config_scope("critic"):
-            self.critic = make_critic(obs_dim, device=device, **(critic or {}))
+        self.critic = as_critic(build(critic, make_critic, "critic", observation_dim=obs_dim),
+                                device)  # fmt: skip
         check_number("critic_lr", critic_lr, 0.0, low_open=True, high_open=True)
         check_number("critic_epochs", critic_epochs, 1, integer=True)
         check_number("minibatch_size", minibatch_size, 1, integer=True)

@@ -13,16 +13,18 @@ so a resumed run continues exactly.
 from __future__ import annotations
 
 from collections.abc import Callable
+from functools import partial
 from typing import Any
 
 import torch
-from tensordict import TensorDict, TensorDictBase
+from tensordict import NestedKey, TensorDict, TensorDictBase
 from torch import Tensor, nn
-from torchrl.data import Bounded, LazyTensorStorage, ReplayBuffer
+from torchrl.data import Bounded, LazyTensorStorage, ReplayBuffer, TensorSpec
 from torchrl.data.postprocs import MultiStep
-from torchrl.modules import AdditiveGaussianModule
+from torchrl.modules import AdditiveGaussianModule, EGreedyModule
 
 from uav_torchrl.agents.base import Agent
+from uav_torchrl.components import build
 from uav_torchrl.envs import keys as K
 from uav_torchrl.errors import check_number, config_scope
 
@@ -44,15 +46,45 @@ def exploration_schedule(*, eps_init: float, eps_end: float, annealing_frames: i
     return {"eps_init": eps_init, "eps_end": eps_end, "annealing_num_steps": annealing_frames}
 
 
-def gaussian_noise(size: int, action_key: str, schedule: dict,
-                   device: str | torch.device) -> AdditiveGaussianModule:  # fmt: skip
-    """TorchRL's additive Gaussian noise on an action in ``[-1, 1]^size`` (clipped back into
-    it), its scale annealed by :func:`exploration_schedule`'s ``schedule``."""
+def unit_box(size: int, device: str | torch.device | None = None) -> Bounded:
+    """The spec of a relaxed action vector in ``[-1, 1]^size`` (what the Gaussian noise is on)."""
+    return Bounded(-1.0, 1.0, shape=(size,), device=device)
+
+
+def egreedy(spec: TensorSpec, *, action_key: NestedKey, action_mask_key: NestedKey | None = None,
+            device: str | torch.device | None = None, eps_init: float = 1.0,
+            eps_end: float = 0.05, annealing_frames: int = 100_000) -> EGreedyModule:  # fmt: skip
+    """``agent.exploration``'s default for DQN and P-DQN: TorchRL's epsilon-greedy on the
+    categorical ``action_key`` of ``spec`` (masked by ``action_mask_key``), epsilon annealed
+    linearly from ``eps_init`` to ``eps_end`` over ``annealing_frames`` collected frames."""
+    schedule = exploration_schedule(eps_init=eps_init, eps_end=eps_end,
+                                    annealing_frames=annealing_frames)  # fmt: skip
+    return EGreedyModule(spec, **schedule, action_key=action_key, action_mask_key=action_mask_key,
+                         device=device)  # fmt: skip
+
+
+def gaussian(spec: TensorSpec, *, action_key: NestedKey, device: str | torch.device | None = None,
+             eps_init: float = 1.0, eps_end: float = 0.1,
+             annealing_frames: int = 100_000) -> AdditiveGaussianModule:  # fmt: skip
+    """``agent.exploration``'s default for DDPG (and P-DQN's ``agent.parameter_noise``): TorchRL's
+    additive Gaussian noise on ``action_key`` (clipped back into ``spec``'s box), its scale
+    annealed linearly from ``eps_init`` to ``eps_end`` over ``annealing_frames`` frames."""
+    s = exploration_schedule(eps_init=eps_init, eps_end=eps_end, annealing_frames=annealing_frames)
     return AdditiveGaussianModule(
-        Bounded(-1.0, 1.0, shape=(size,), device=device), sigma_init=schedule["eps_init"],
-        sigma_end=schedule["eps_end"], annealing_num_steps=schedule["annealing_num_steps"],
-        action_key=action_key, safe=True, device=device,
+        spec, sigma_init=s["eps_init"], sigma_end=s["eps_end"],
+        annealing_num_steps=s["annealing_num_steps"], action_key=action_key, safe=True,
+        device=device,
     )  # fmt: skip
+
+
+def exploration_factory(component: Any, default: Callable[..., nn.Module],
+                        field: str) -> Callable[..., nn.Module]:  # fmt: skip
+    """An exploration component (``agent.exploration``: a node with a ``_target_``, or the
+    default's options) as a factory the agent calls with ``spec``, ``action_key``, ``device``
+    (and ``action_mask_key`` for a categorical action). Its module acts on the tensordict in
+    place under ``ExplorationType.RANDOM`` and may have ``step(frames)``, which the agent calls
+    with the frames of every collected batch (annealing); its buffers are checkpointed."""
+    return partial(build, component, default, field)
 
 
 def n_step_transitions(multi_step: MultiStep, batch: TensorDictBase) -> TensorDictBase:
@@ -148,8 +180,15 @@ class OffPolicyAgent(Agent):
         self.target.step()
 
     def exploration_metrics(self) -> dict[str, float]:
-        """The exploration noise now (``train/epsilon``, ``train/sigma``)."""
-        return {}
+        """The exploration noise now: ``train/epsilon`` and ``train/sigma`` of the exploration
+        modules that have an ``eps`` or a ``sigma`` (TorchRL's do; a user's module may not)."""
+        out = {}
+        for module in self.exploration:
+            for attr, name in (("eps", "train/epsilon"), ("sigma", "train/sigma")):
+                value = getattr(module, attr, None)
+                if isinstance(value, Tensor | float | int):
+                    out[name] = float(value)
+        return out
 
     def update(self, batch: TensorDictBase) -> dict[str, float]:
         """Stores the batch, anneals the exploration and makes the updates now due."""
@@ -162,7 +201,8 @@ class OffPolicyAgent(Agent):
         frames = data.numel()
         self.frames_seen += frames
         for module in self.exploration:
-            module.step(frames)
+            if callable(getattr(module, "step", None)):
+                module.step(frames)
         learning = int(self.frames_seen) - self.warmup_frames
         due = int(self.utd_ratio * learning) if learning >= 0 else 0
         losses = [self.learn(self.buffer.sample()) for _ in range(due - int(self.updates_done))]

@@ -19,9 +19,15 @@ from tensordict.nn import TensorDictSequential
 from torch import Tensor, nn
 from torchrl.data import Categorical
 from torchrl.envs import EnvBase
-from torchrl.modules import EGreedyModule, QValueModule
+from torchrl.modules import QValueModule
 
-from uav_torchrl.agents.offpolicy import OffPolicyAgent, exploration_schedule, gaussian_noise
+from uav_torchrl.agents.offpolicy import (
+    OffPolicyAgent,
+    egreedy,
+    exploration_factory,
+    gaussian,
+    unit_box,
+)
 from uav_torchrl.agents.spaces import parameterised_leaves, resolve_schedule_head, uav_config
 from uav_torchrl.envs import UAVEnvConfig
 from uav_torchrl.envs import keys as K
@@ -94,14 +100,13 @@ class PDQN(OffPolicyAgent):
         if head == "per_sensor":
             q_net = schedule_structure(q_net, head, torch.arange(kinds) // 2, cfg.n_max,
                                        scorer_cells, device)  # fmt: skip
-        with config_scope("exploration"):
-            eps = exploration_schedule(**exploration)
-        with config_scope("parameter_noise"):
-            s = exploration_schedule(**parameter_noise)
-        self.noise = gaussian_noise(kinds * per_kind, PARAMETERS, s, device)
+        noise = exploration_factory(parameter_noise, gaussian, "parameter_noise")
+        self.noise = noise(spec=unit_box(kinds * per_kind, device), action_key=PARAMETERS,
+                           device=device)  # fmt: skip
         mask_key = PAIR_MASK if mask else None
-        self.egreedy = EGreedyModule(Categorical(kinds), **eps, action_key=INDEX,
-                                     action_mask_key=mask_key, device=device)  # fmt: skip
+        explore = exploration_factory(exploration, egreedy, "exploration")
+        self.egreedy = explore(spec=Categorical(kinds), action_key=INDEX,
+                               action_mask_key=mask_key, device=device)  # fmt: skip
         self.exploration = (self.noise, self.egreedy)
         policy = TensorDictSequential(
             TensorModule(x_net, in_keys=[K.OBSERVATION], out_keys=[PARAMETERS]),
@@ -145,9 +150,6 @@ class PDQN(OffPolicyAgent):
         out = self.loss(sample)  # loss_value reads the stored parameters, loss_actor holds Q
         self._optimize(out["loss_value"] + out["loss_actor"])
         return {k: out[k].detach() for k in ("loss_value", "loss_actor", "q_taken")}
-
-    def exploration_metrics(self) -> dict[str, float]:
-        return {"train/epsilon": float(self.egreedy.eps), "train/sigma": float(self.noise.sigma)}
 
     def optimizers(self) -> dict[str, torch.optim.Optimizer]:
         return {"q": self.q_opt, "parameter": self.parameter_opt}

@@ -15,6 +15,7 @@ from hydra.utils import instantiate
 
 from uav_torchrl.agents.mlcadrl import MLCADRL
 from uav_torchrl.cli import CONF_DIR
+from uav_torchrl.components import make_agent
 from uav_torchrl.envs import UAVDataCollectionEnv
 from uav_torchrl.meta.adaptation import per_env
 
@@ -43,7 +44,7 @@ def _agent(first_order: bool, tasks: int, trajectories: int, device: str) -> MLC
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
         cfg = compose("config", overrides=overrides)
     env = instantiate(cfg.env, batch_size=[cfg.trainer.num_envs], seed=0, device=device)
-    return instantiate(cfg.agent, env=env, device=device)
+    return make_agent(cfg.agent, env=env, device=device)
 
 
 def run(tasks: int = 15, trajectories: int = 5, repeats: int = 3, device: str = "cpu") -> dict:

@@ -7,11 +7,18 @@ from uav_torchrl.modules.actor import (
     log_prob_key,
     make_actor,
 )
-from uav_torchrl.modules.critic import make_critic
-from uav_torchrl.modules.networks import PolicyNetwork, make_mlp
+from uav_torchrl.modules.critic import as_critic, make_critic
+from uav_torchrl.modules.networks import (
+    GaussianParams,
+    PolicyNetwork,
+    make_logits,
+    make_mlp,
+    make_trunk,
+)
 from uav_torchrl.modules.sensors import SensorAttention, SensorMLP, SensorScorer
 
 __all__ = [
+    "GaussianParams",
     "JointCategorical",
     "JointCompositeDistribution",
     "PolicyNetwork",
@@ -19,8 +26,11 @@ __all__ = [
     "SensorMLP",
     "SensorScorer",
     "action_leaves",
+    "as_critic",
     "log_prob_key",
     "make_actor",
     "make_critic",
+    "make_logits",
     "make_mlp",
+    "make_trunk",
 ]

@@ -16,7 +16,7 @@ offload) pairs: one :class:`JointCategorical` over the product of the categorica
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Literal
 
 import torch
@@ -42,7 +42,7 @@ from torchrl.modules.distributions import (
     TanhNormal,
 )
 
-from uav_torchrl.errors import check_choice, check_widths
+from uav_torchrl.errors import ConfigError, check_choice, check_widths
 from uav_torchrl.modules.networks import (
     ACTIVATIONS,
     CategoricalHead,
@@ -315,6 +315,8 @@ def make_actor(
     init_scale: float = 1.0,
     schedule_scorer: nn.Module | None = None,
     encoder: nn.Module | None = None,
+    trunk: Callable[..., nn.Module] | None = None,
+    heads: Mapping[str, Callable[..., nn.Module]] | None = None,
     from_root: bool = False,
     device: torch.device | str | None = None,
 ) -> ProbabilisticTensorDictSequential:
@@ -340,6 +342,18 @@ def make_actor(
         encoder: optional ``(observation, mask) -> [*B, encoder.out_features]`` fed to the
             trunk beside the observation (e.g. :class:`~uav_torchrl.modules.SensorAttention`);
             it reads ``mask_key``.
+        trunk: the shared trunk's factory, called ``trunk(in_features=...)`` (the observation
+            size, plus the encoder's width), returning a module ``[*B, in_features] ->
+            [*B, width]`` (``width`` is its ``out_features`` or read from one forward pass); None:
+            an MLP of ``trunk_cells`` and ``activation``
+            (:func:`~uav_torchrl.modules.networks.make_trunk`).
+        heads: output-layer factories by kind: ``"continuous"`` is called ``(in_features=width,
+            head=ContinuousHead)`` and returns a module ``features -> (loc, scale)`` each
+            ``[*B, head.size]`` (``tanh_normal``: pre-squash; ``normal``: in the box's units,
+            ``head.low``/``head.high`` set); ``"categorical"`` is called ``(in_features=width,
+            head=CategoricalHead)`` and returns ``features -> logits [*B, head.size]``. A missing
+            kind: :class:`~uav_torchrl.modules.networks.GaussianParams` of ``scale`` and
+            ``init_scale``, :func:`~uav_torchrl.modules.networks.make_logits`.
         from_root: ``action_spec`` is an env's ``full_action_spec``, keyed from the root
             (:func:`action_leaves`).
         device: where parameters and the bounds live (the bounds are distribution arguments,
@@ -357,6 +371,10 @@ def make_actor(
     check_choice("discrete_head", discrete_head, ("factorized", "joint"))
     trunk_cells = check_widths("trunk_cells", trunk_cells)
     check_choice("activation", activation, sorted(ACTIVATIONS))
+    heads = dict(heads or {})
+    unknown = set(heads) - {"continuous", "categorical"}
+    if unknown:
+        raise ConfigError("heads", sorted(unknown), "continuous, categorical", "unknown kinds")
     leaves, n_batch = action_leaves(action_spec, from_root)
     plan = _Plan(n_batch, mask_key, torch.device(device) if device is not None else None)
     discrete = []
@@ -377,7 +395,8 @@ def make_actor(
             plan.categorical(key, spec)
     net = PolicyNetwork(
         observation_dim, plan.heads, trunk_cells=trunk_cells, activation=activation, scale=scale,
-        init_scale=init_scale, scorers=scorers, encoder=encoder,
+        init_scale=init_scale, scorers=scorers, encoder=encoder, trunk=trunk,
+        continuous_head=heads.get("continuous"), categorical_head=heads.get("categorical"),
     )  # fmt: skip
     if encoder is not None and mask_key is None:
         raise ValueError("an actor encoder reads the schedule mask: it needs mask_key")

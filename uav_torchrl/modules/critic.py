@@ -5,9 +5,14 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import torch
+from tensordict.nn import TensorDictModuleBase
+from torch import nn
 from torchrl.modules import ValueOperator
 
+from uav_torchrl.errors import ConfigError
 from uav_torchrl.modules.networks import DirectWrite, make_mlp
+
+STATE_VALUE = "state_value"
 
 
 class ValueNetwork(DirectWrite, ValueOperator):
@@ -22,6 +27,26 @@ def make_critic(
     device: torch.device | str | None = None,
 ) -> ValueOperator:
     """``V(s)``: reads ``"observation"`` ``[*B, observation_dim]``, writes ``"state_value"``
-    ``[*B, 1]``."""
+    ``[*B, 1]`` (``agent.critic``'s default ``_target_``)."""
     net = make_mlp(observation_dim, cells, out_features=1, activation=activation, device=device)
-    return ValueNetwork(net, in_keys=["observation"], out_keys=["state_value"])
+    return ValueNetwork(net, in_keys=["observation"], out_keys=[STATE_VALUE])
+
+
+def as_critic(module: nn.Module, device: torch.device | str | None = None) -> TensorDictModuleBase:
+    """What an ``agent.critic`` component returned, as the critic the losses use: a plain
+    ``nn.Module`` ``observation [*B, D] -> [*B, 1]`` is wrapped in a ``ValueOperator``; a
+    ``TensorDictModule`` must read one key and write ``"state_value"`` (the critic's regression
+    calls its ``.module`` on that key's tensor). Moved to ``device``."""
+    if not isinstance(module, nn.Module):
+        raise ConfigError("critic._target_", type(module).__name__,
+                          "a factory returning an nn.Module", "returned no module")  # fmt: skip
+    if not isinstance(module, TensorDictModuleBase):
+        module = ValueNetwork(module, in_keys=["observation"], out_keys=[STATE_VALUE])
+    elif len(module.in_keys) != 1 or list(module.out_keys) != [STATE_VALUE]:
+        raise ConfigError(
+            "critic._target_", type(module).__name__,
+            f"a TensorDictModule with one in_key and out_keys ['{STATE_VALUE}'], or a plain "
+            "nn.Module [*B, D] -> [*B, 1]",
+            f"returned a module with in_keys {module.in_keys} and out_keys {module.out_keys}",
+        )  # fmt: skip
+    return module.to(device) if device is not None else module

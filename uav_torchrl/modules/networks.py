@@ -8,8 +8,9 @@ construction and work with functional calls, ``vmap`` and flat-parameter updates
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from functools import partial
 from typing import Literal
 
 import torch
@@ -20,7 +21,7 @@ from torch import Tensor, nn
 from torch.nn import functional as F
 from torchrl.modules import MLP
 
-from uav_torchrl.errors import check_choice, check_widths
+from uav_torchrl.errors import check_choice, check_number, check_widths
 
 ACTIVATIONS: dict[str, type[nn.Module]] = {"relu": nn.ReLU, "tanh": nn.Tanh, "elu": nn.ELU}
 
@@ -65,6 +66,32 @@ def make_mlp(
         activate_last_layer=last,
         device=device,
     )
+
+
+def make_trunk(
+    in_features: int, cells: Sequence[int] = (256, 256, 256), activation: str = "relu"
+) -> MLP:
+    """The actor's default shared trunk (``agent.actor.trunk``): an MLP of ``cells`` widths,
+    its last layer activated; ``[*B, in_features] -> [*B, cells[-1]]``."""
+    return make_mlp(in_features, cells, activation=activation)
+
+
+def feature_width(module: nn.Module, in_features: int) -> int:
+    """The output width of a trunk: its ``out_features`` attribute, else that of a forward pass
+    of one zero row (a user's trunk need not say it)."""
+    width = getattr(module, "out_features", None)
+    if isinstance(width, int):
+        return width
+    param = next(iter(module.parameters()), None)
+    probe = torch.zeros(1, in_features, device=None if param is None else param.device)
+    with torch.no_grad():
+        out = module(probe)
+    if not isinstance(out, Tensor) or out.ndim != 2 or out.shape[0] != 1:
+        raise ValueError(
+            f"agent.actor.trunk must map [*B, {in_features}] to a tensor [*B, width]; on one row "
+            f"it returned {type(out).__name__}{tuple(getattr(out, 'shape', ()))}"
+        )
+    return int(out.shape[-1])
 
 
 @dataclass(frozen=True)
@@ -122,12 +149,11 @@ class GaussianParams(nn.Module):
     initial scale is ``init_scale`` (torchrl's biased softplus).
     """
 
-    def __init__(self, in_features: int, head: ContinuousHead, scale: ScaleType, init_scale: float):
+    def __init__(self, in_features: int, head: ContinuousHead, scale: ScaleType = "param",
+                 init_scale: float = 1.0) -> None:  # fmt: skip
         super().__init__()
-        if scale not in ("param", "state"):
-            raise ValueError(f"scale={scale!r} must be 'param' or 'state'")
-        if init_scale <= 0:
-            raise ValueError(f"init_scale={init_scale} must be > 0")
+        check_choice("scale", scale, ("param", "state"))
+        check_number("init_scale", init_scale, 0.0, low_open=True, high_open=True)
         self.loc = small_linear(in_features, head.size)
         self.log_scale = self.scale = None
         if scale == "param":
@@ -170,6 +196,9 @@ class PolicyNetwork(nn.Module):
         init_scale: float = 1.0,
         scorers: dict[str, nn.Module] | None = None,
         encoder: nn.Module | None = None,
+        trunk: Callable[..., nn.Module] | None = None,
+        continuous_head: Callable[..., nn.Module] | None = None,
+        categorical_head: Callable[..., nn.Module] | None = None,
     ) -> None:
         super().__init__()
         # (observation, mask) -> [*B, encoder.out_features], fed to the trunk beside the observation
@@ -180,14 +209,20 @@ class PolicyNetwork(nn.Module):
             raise ValueError(f"scorers {sorted(scorers)} must name categorical heads of {names}")
         # observation -> [*B, size - 1] scores added to a categorical head's logits 1..size-1
         self.scorers = nn.ModuleDict(scorers or {})
-        extra = 0 if encoder is None else encoder.out_features
-        self.trunk = make_mlp(observation_dim + extra, trunk_cells, activation=activation)
-        width = list(trunk_cells)[-1]
+        in_features = observation_dim + (0 if encoder is None else encoder.out_features)
+        if trunk is None:
+            self.trunk = make_trunk(in_features, trunk_cells, activation)
+        else:
+            self.trunk = trunk(in_features=in_features)
+        width = feature_width(self.trunk, in_features)
+        if continuous_head is None:
+            continuous_head = partial(GaussianParams, scale=scale, init_scale=init_scale)
+        categorical_head = categorical_head or make_logits
         self.outputs = nn.ModuleDict(
             {
-                h.name: GaussianParams(width, h, scale, init_scale)
+                h.name: continuous_head(in_features=width, head=h)
                 if isinstance(h, ContinuousHead)
-                else small_linear(width, h.size)
+                else categorical_head(in_features=width, head=h)
                 for h in self.heads
             }
         )
@@ -238,3 +273,9 @@ def small_linear(in_features: int, out_features: int) -> nn.Linear:
         layer.weight.mul_(_HEAD_GAIN)
         layer.bias.zero_()
     return layer
+
+
+def make_logits(in_features: int, head: CategoricalHead) -> nn.Linear:
+    """The default categorical head (``agent.actor.heads.categorical``): a linear layer of
+    ``head.size`` logits with small weights (a near-uniform initial policy)."""
+    return small_linear(in_features, head.size)

@@ -27,6 +27,7 @@ from torchrl.collectors import Collector, MultiSyncCollector
 from torchrl.envs import EnvBase, RewardSum, TransformedEnv
 from tqdm import tqdm
 
+from uav_torchrl.components import make_agent
 from uav_torchrl.envs import UAVDataCollectionEnv
 from uav_torchrl.envs import keys as K
 from uav_torchrl.errors import (
@@ -110,9 +111,8 @@ class Experiment:
         with config_scope("env"):
             self._make_envs()
         self._stagger = self._stagger_groups()
-        with config_scope("agent"):
-            self.agent = instantiate(self.cfg.agent, env=self.env, device=self.cfg.device,
-                                     **fresh_networks(self.cfg.agent, checkpoint))  # fmt: skip
+        self.agent = make_agent(self.cfg.agent, env=self.env, device=self.cfg.device,
+                                **fresh_networks(self.cfg.agent, checkpoint))  # fmt: skip
         if self.multi_process and self.agent.steers_env:
             raise ConfigError("trainer.collector", self.cfg.trainer.collector,
                               f"single for agent={self.name} (it sets the training envs' "

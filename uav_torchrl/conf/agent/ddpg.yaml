@@ -2,6 +2,7 @@
 defaults:
   - replay: default
   - target: soft
+  - exploration: gaussian       # agent/exploration: Gaussian noise on the relaxed vector, annealed over frames (docs/extending.md)
 _target_: uav_torchrl.agents.ddpg.DDPG
 _convert_: all
 actor_cells: [256, 256]        # hidden widths of the deterministic actor
@@ -10,10 +11,6 @@ activation: relu
 schedule_head: auto            # auto (per_sensor on env=uav, linear on a gymnasium task) | per_sensor (one MLP shared by the SNs adds a score per scheduled SN, as CADRL's default actor) | linear (the paper's plain network)
 scorer_cells: [64, 64]         # hidden widths of the per-sensor scorer (actor's and critic's)
 critic_schedule_head: linear   # linear (the paper's critic: an MLP of (state, action)) | per_sensor (the schedule enters as each SN's shared-MLP score weighted by its entry, the MLP sees move and offload: for discrete: gumbel's one-hots)
-exploration:                   # Gaussian noise on the relaxed vector (in [-1, 1]), its scale annealed over collected frames
-  eps_init: 1.0
-  eps_end: 0.1
-  annealing_frames: 100000
 discrete: argmax               # argmax (the paper's: the critic scores the relaxed scores, the env gets their argmax) | gumbel (straight-through Gumbel-softmax one-hots: the critic scores the action taken)
 temperature: 1.0               # the Gumbel-softmax's (discrete: gumbel)
 gamma: 0.99                    # discount

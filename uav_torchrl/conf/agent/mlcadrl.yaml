@@ -1,15 +1,17 @@
 # MLCADRL (paper IV-B.2, Algorithm 2): MAML over tasks around CADRL's actor; inner REINFORCE, outer TRPO.
+defaults:
+  - critic: mlp                # agent/critic: V(s) (docs/extending.md)
+  - actor/trunk: mlp           # agent/actor/trunk: the actor's shared trunk
+  - actor/heads/continuous: gaussian   # agent/actor/heads/continuous: loc and scale of a float leaf
+  - actor/heads/categorical: linear    # agent/actor/heads/categorical: logits of a categorical leaf
+  - _self_
 _target_: uav_torchrl.agents.mlcadrl.MLCADRL
 _convert_: all
 actor:                         # CADRL's actor options (the meta-policy has CADRL's architecture)
-  trunk_cells: [256, 256, 256] # shared trunk (paper: 3 x 256)
-  activation: relu
   continuous: tanh_normal      # tanh_normal | normal
   discrete_head: factorized    # factorized | joint (paper)
   schedule_head: auto          # auto | per_sensor | linear (paper)
   scorer_cells: [64, 64]       # hidden widths of the per_sensor scorer
-critic:
-  cells: [256, 256]            # the value baseline of baseline=critic
 tasks:                         # meta-training task distribution p(M) (SPEC 1.6), padded to env.max_sensors
   n_min: 10                    # fewest sensors of a task
   n_max: 20                    # most sensors of a task (<= env.max_sensors, or env.n_sensors when that is null)

@@ -2,6 +2,8 @@
 defaults:
   - replay: default
   - target: soft
+  - exploration: egreedy        # agent/exploration: epsilon-greedy over the pairs, annealed over frames
+  - parameter_noise: gaussian   # agent/parameter_noise: Gaussian noise on the parameters, annealed the same way
 _target_: uav_torchrl.agents.pdqn.PDQN
 _convert_: all
 parameter_cells: [256, 256]    # hidden widths of x(s), the 2 K move parameters (K = 2 (N + 1) pairs)
@@ -10,14 +12,6 @@ activation: relu
 schedule_head: auto            # auto (per_sensor on env=uav, linear on a gymnasium task) | per_sensor (one MLP shared by the SNs adds a score per scheduled SN, as CADRL's default actor) | linear (the paper's plain network)
 scorer_cells: [64, 64]         # hidden widths of the per-sensor scorer
 multi_pass: false              # true: MP-DQN (agent=mpdqn), one pass per pair seeing only its own parameters
-exploration:                   # epsilon-greedy over the pairs, annealed over collected frames
-  eps_init: 1.0
-  eps_end: 0.05
-  annealing_frames: 100000
-parameter_noise:               # Gaussian noise on the parameters (in [-1, 1]), its scale annealed the same way
-  eps_init: 0.5
-  eps_end: 0.05
-  annealing_frames: 100000
 gamma: 0.99                    # discount
 loss_function: smooth_l1       # smooth_l1 (Huber) | l2 on the TD error
 q_lr: 1.0e-3                   # Adam learning rates

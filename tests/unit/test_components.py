@@ -1,0 +1,138 @@
+"""Components by ``_target_`` (uav_torchrl.components): how a node becomes an agent's part, what
+the framework passes it, and the one-line errors of a component that does not fit."""
+
+from __future__ import annotations
+
+from functools import partial
+
+import pytest
+import torch
+from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
+from torch import nn
+
+from uav_torchrl.agents.cadrl import CADRL
+from uav_torchrl.cli import CONF_DIR
+from uav_torchrl.components import build, make_agent, with_implied_partials
+from uav_torchrl.envs import make_uav_env
+from uav_torchrl.envs.gym_task import make_gym_env
+from uav_torchrl.errors import ConfigError
+from uav_torchrl.modules import as_critic, make_critic
+
+
+def composed(*overrides: str):
+    with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
+        return compose("config", overrides=list(overrides))
+
+
+@pytest.fixture(scope="module")
+def env():
+    return make_uav_env(n_sensors=4, batch_size=[4], seed=0)
+
+
+class TinyCritic(nn.Module):
+    def __init__(self, observation_dim: int, width: int = 8) -> None:
+        super().__init__()
+        self.net = nn.Sequential(nn.Linear(observation_dim, width), nn.Tanh(), nn.Linear(width, 1))
+
+    def forward(self, observation: torch.Tensor) -> torch.Tensor:
+        return self.net(observation)
+
+
+class NoWidthTrunk(nn.Module):  # says no out_features: the width comes from a forward pass
+    def __init__(self, in_features: int) -> None:
+        super().__init__()
+        self.layer = nn.Linear(in_features, 12)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return torch.relu(self.layer(x))
+
+
+def test_nested_targets_are_partial_the_agent_is_not() -> None:
+    cfg = with_implied_partials(composed("agent=dqn").agent)
+    assert "_partial_" not in cfg
+    assert cfg.exploration._partial_ and cfg.target._partial_
+    cfg = with_implied_partials(OmegaConf.create({"_target_": "a", "x": {"_target_": "b",
+                                                                         "_partial_": False}}))  # fmt: skip
+    assert cfg.x._partial_ is False  # a node that says so is left alone
+
+
+def test_build_passes_the_framework_arguments_and_reads_legacy_options() -> None:
+    net = build(partial(TinyCritic, width=5), make_critic, "critic", observation_dim=3)
+    assert net.net[0].out_features == 5
+    legacy = build({"cells": [7]}, make_critic, "critic", observation_dim=3)  # an old config
+    assert legacy.module[0].out_features == 7
+
+
+def test_a_component_that_does_not_take_the_arguments_is_named() -> None:
+    def my_critic(hidden: int) -> nn.Module:
+        return nn.Linear(hidden, 1)
+
+    with pytest.raises(ConfigError, match=r"critic\._target_=.*my_critic.*\['observation_dim'\]"):
+        build(partial(my_critic, hidden=3), make_critic, "critic", observation_dim=3)
+    with pytest.raises(ConfigError, match=r"critic=3 is not a component"):
+        build(3, make_critic, "critic", observation_dim=3)
+
+
+def test_a_plain_critic_is_wrapped_and_a_wrong_module_refused() -> None:
+    critic = as_critic(TinyCritic(3))
+    assert critic.in_keys == ["observation"] and critic.out_keys == ["state_value"]
+    from tensordict.nn import TensorDictModule
+
+    wrong = TensorDictModule(nn.Linear(3, 1), in_keys=["observation"], out_keys=["value"])
+    with pytest.raises(ConfigError, match=r"out_keys \['state_value'\]"):
+        as_critic(wrong)
+
+
+def test_cadrl_builds_user_components(env) -> None:
+    agent = CADRL(
+        env, loss=partial(_rule), critic=partial(TinyCritic, width=6),
+        actor={"trunk": partial(NoWidthTrunk), "schedule_head": "linear"},
+    )  # fmt: skip
+    assert isinstance(agent.critic.module, TinyCritic)
+    net = agent.actor.module[0].module[0].module
+    assert isinstance(net.trunk, NoWidthTrunk) and net.outputs["schedule"].in_features == 12
+    td = env.reset()
+    agent.actor(td)
+    assert td["action", "schedule"].shape == (4,)
+
+
+def test_the_config_error_of_a_component_names_its_full_key(env) -> None:
+    cfg = composed("agent.actor.trunk.cells=[0]").agent
+    with pytest.raises(ConfigError, match=r"^agent\.actor\.trunk\.cells="):
+        make_agent(cfg, env=env, device="cpu")
+    cfg = composed("agent.actor.heads.continuous.init_scale=-1").agent
+    with pytest.raises(ConfigError, match=r"^agent\.actor\.heads\.continuous\.init_scale=-1 "):
+        make_agent(cfg, env=env, device="cpu")
+
+
+def test_a_user_exploration_module_without_step_or_eps(env) -> None:
+    class Identity(nn.Module):  # no exploration at all: acts greedily
+        def __init__(self, spec, action_key, device=None, action_mask_key=None) -> None:
+            super().__init__()
+            self.action_key = action_key
+
+        def forward(self, td):
+            return td
+
+    cfg = composed("agent=dqn", "~agent/exploration", "agent.q_cells=[8]",
+                   "agent.scorer_cells=[4]").agent  # fmt: skip
+    agent = make_agent(cfg, env=env, device="cpu", exploration=partial(Identity))
+    assert isinstance(agent.egreedy, Identity) and agent.exploration_metrics() == {}
+
+
+def test_a_gymnasium_id_of_a_user_module(tmp_path, monkeypatch) -> None:
+    (tmp_path / "user_gym.py").write_text(
+        "import gymnasium\n"
+        "gymnasium.register('user_gym/Cart-v9', entry_point="
+        "'gymnasium.envs.classic_control:CartPoleEnv', max_episode_steps=7)\n"
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    env = make_gym_env("user_gym:user_gym/Cart-v9", batch_size=2, seed=0)
+    assert env.max_episode_steps == 7
+    with pytest.raises(ValueError, match=r"env.id='no_such_module:X-v0': cannot import"):
+        make_gym_env("no_such_module:X-v0")
+
+
+def _rule(actor, critic, gamma, lmbda):  # an update rule that does nothing
+    return lambda batch: {}
