@@ -32,8 +32,8 @@ def blocks() -> tuple[dict[str, str], dict[str, str]]:
 FILES, EXAMPLES = blocks()
 
 
-def test_the_doc_has_the_four_extensions() -> None:
-    assert {"critic", "trunk", "env", "agent"} <= set(EXAMPLES)
+def test_the_doc_has_every_extension() -> None:
+    assert {"critic", "trunk", "env", "gym", "agent", "policy"} <= set(EXAMPLES)
     assert "my_conf/agent/reinforce.yaml" in FILES and "my_ext/critics.py" in FILES
 
 
@@ -106,3 +106,9 @@ def test_custom_agent(user_dir: Path) -> None:
     assert saved["frames"] == 6000  # resumed to the larger budget
     assert set(saved["agent"]) == {"modules", "optimizer"}
     assert evaluated(user_dir, "reinforce_eval")["metrics"]["cost"]["n"] > 0
+
+
+def test_custom_policy(user_dir: Path) -> None:
+    run_example("policy", user_dir)
+    report = evaluated(user_dir, "circle")
+    assert report["policy"] == "circle" and report["metrics"]["cost"]["n"] == 4
