@@ -45,10 +45,6 @@ baselines: install  ## evaluate the heuristic policies on the default task
 # outputs/experiments/<study>/<BUDGET>/report; launched again, it keeps the finished jobs.
 BUDGET ?= reduced
 EXP := outputs/experiments
-FIG7_smoke := --seeds 0 1 2 --episodes 30 --meta-iterations 2 --source-frames 4000
-FIG7_reduced := --episodes 300 --meta-iterations 30 --source-frames 60000
-FIG7_default :=
-FIG7_paper := --meta-iterations 10000 --source-frames 3000000
 figures: install  ## every paper study at BUDGET=reduced and its figures (docs/experiments.md)
 	$(PY) -m uav_torchrl.train -m experiment=fig3_convergence budget=$(BUDGET)
 	$(PY) -m uav_torchrl.report $(EXP)/fig3_convergence/$(BUDGET)
@@ -58,8 +54,8 @@ figures: install  ## every paper study at BUDGET=reduced and its figures (docs/e
 	$(PY) -m uav_torchrl.report $(EXP)/fig5_sample_rate/$(BUDGET) --x env.sample_rate
 	$(PY) -m uav_torchrl.train -m experiment=fig6_tasks budget=$(BUDGET)
 	$(PY) -m uav_torchrl.report $(EXP)/fig6_tasks/$(BUDGET) --x agent.tasks_per_iteration
-	$(PY) -m uav_torchrl.experiments.task_change $(FIG7_$(BUDGET)) --out $(EXP)/fig7_task_change/$(BUDGET) \
-		--figure $(EXP)/fig7_task_change/$(BUDGET)/report/fig7_task_change.png
+	$(PY) -m uav_torchrl.train -m experiment=fig7_task_change budget=$(BUDGET)
+	$(PY) -m uav_torchrl.report $(EXP)/fig7_task_change/$(BUDGET)
 
 clean:
 	rm -rf $(VENV) outputs .pytest_cache .ruff_cache *.egg-info

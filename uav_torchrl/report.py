@@ -18,6 +18,10 @@ With ``--x KEY`` (a swept override, e.g. ``env.n_sensors`` for Fig. 4) the figur
 ``sweep_<KEY>.png`` / ``.pdf``: the final cost, AoI, energy and training time against the key's
 values, one line per label without the key (mean and 95% interval over seeds), the heuristics
 played on the same episodes dashed; ``report.md`` gets the same numbers as a table.
+
+A task-change study (``experiment=fig7_task_change``) gets ``task_change.json``,
+``task_change.md`` (the cost after the switch per method, with the heuristics) and
+``fig7_task_change.png`` instead.
 """
 
 from __future__ import annotations
@@ -232,7 +236,13 @@ def sweep_table(points: dict[str, dict], key: str) -> str:
 def write(dirs: list[Path], out: Path, metric: str = "eval/cost",
           x: str | None = None) -> dict[str, Path]:  # fmt: skip
     """Writes ``runs.csv``, the figure (the learning curves, or with ``x`` the sweep figure)
-    and ``report.md`` under ``out``; returns their paths."""
+    and ``report.md`` under ``out``; returns their paths. A task-change study (Fig. 7: its jobs
+    hold a ``task_change.json``) gets its own table and figure
+    (:func:`uav_torchrl.experiments.task_change.write_report`)."""
+    from uav_torchrl.experiments import task_change
+
+    if any(task_change.jobs(d) for d in dirs):
+        return task_change.write_report(dirs, out)
     groups = gather(dirs)
     out.mkdir(parents=True, exist_ok=True)
     rows = tidy_rows(groups)

@@ -37,6 +37,10 @@ def main(cfg: DictConfig) -> float:
     the return): the objective of a sweeper (``hydra/sweeper=optuna`` minimises it)."""
     tune_allocator()
     hc = HydraConfig.get()
+    if cfg.get("task_change") is not None:  # a job of the task-change study (Fig. 7)
+        from uav_torchrl.experiments.task_change import run_job
+
+        return run_job(cfg, Path(hc.runtime.output_dir))["objective"]
     name = hc.runtime.choices["agent"]
     run_dir = Path(hc.runtime.output_dir)
     continuing = False

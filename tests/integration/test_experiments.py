@@ -1,49 +1,85 @@
-"""The experiment scripts end to end at a tiny scale: the task-change study (Fig. 7) trains
-every method on both tasks, reuses finished runs, and writes its curves, table and figure."""
+"""The task-change study (Fig. 7) as a Hydra study end to end at a tiny scale: each job trains
+its method on both tasks, a study launched again keeps its finished jobs, and the report writes
+the curves, table and figure; and what the studies' helpers share."""
 
 import json
+import os
 import signal
+import subprocess
+import sys
 
 import pytest
 
 from uav_torchrl.experiments import common, task_change
 from uav_torchrl.experiments.common import mean_ci
+from uav_torchrl.report import main as report
 
 TINY = ["agent.actor.trunk.cells=[16]", "agent.actor.scorer_cells=[8]", "agent.critic.cells=[16]",
         "trainer.compile_policy=false"]  # fmt: skip
+# every run of a job gets the tiny networks (task_change.overrides: a list of overrides)
+TINY_RUNS = "task_change.overrides=[" + ",".join(f"'{o}'" for o in TINY) + "]"
 
 
-@pytest.mark.slow  # about 3 minutes: 11 training runs
-def test_task_change_runs_every_method_on_both_tasks_and_writes_its_report(tmp_path, capsys):
-    out, fig = tmp_path / "study", tmp_path / "fig.png"
-    args = ["--seeds", "0", "--out", str(out), "--episodes", "30", "--meta-iterations", "1",
-            "--source-frames", "2000", "--figure", str(fig), *TINY]  # fmt: skip
-    task_change.main(args)
-    summary = json.loads((out / "task_change.json").read_text())
-    curves = summary["curves"]["0"]
-    assert set(curves) == set(task_change.METHODS)
-    for method, phases in curves.items():
-        assert len(phases) == 2
-        for points in phases:
-            episodes = [e for e, _ in points]
-            assert episodes[0] == 0 and episodes[-1] == 30, (method, episodes)
-    assert [e for e, _ in curves["mlcadrl"][0]][:3] == [0, 5, 10]  # two inner steps of K = 5
-    table = (out / "task_change.md").read_text()
-    assert "| mlcadrl |" in table and "30 episodes" in table
-    assert "| AoI heuristic (paper: full speed) |" in table
+def study(tmp_path, *args):
+    env = {k: v for k, v in os.environ.items() if k != "HYDRA_FULL_ERROR"}
+    command = [sys.executable, "-m", "uav_torchrl.train", "-m", "experiment=fig7_task_change",
+               "budget=smoke", "hydra/launcher=basic", TINY_RUNS, *args]  # fmt: skip
+    return subprocess.run(command, cwd=tmp_path, capture_output=True, text=True, env=env,
+                          timeout=900)  # fmt: skip
+
+
+def check_curves(result: dict, episodes: int) -> None:
+    assert len(result["curves"]) == 2
+    for points in result["curves"]:
+        xs = [e for e, _ in points]
+        assert xs[0] == 0 and xs[-1] == episodes, (result["method"], xs)
+
+
+def test_the_task_change_study_runs_its_jobs_keeps_them_and_reports(tmp_path, capsys):
+    done = study(tmp_path, "seed=0", "task_change.method=cadrl,tlcadrl")
+    assert done.returncode == 0, done.stderr[-3000:]
+    sweep = tmp_path / "outputs" / "experiments" / "fig7_task_change" / "smoke"
+    jobs = task_change.jobs(sweep)
+    results = [json.loads((j / "task_change.json").read_text()) for j in jobs]
+    assert sorted(r["method"] for r in results) == ["cadrl", "tlcadrl"]
+    for r in results:
+        check_curves(r, 30)
+        greedy, random = r["heuristics"]["greedy"], r["heuristics"]["random"]
+        assert len(greedy) == 2 and all(g < x for g, x in zip(greedy, random, strict=True))
+    tl = next(j for j in jobs if "tlcadrl" in j.name)
+    assert (tl / "pretrain" / "tlcadrl" / "eval.json").is_file()  # its source task
+    stamp = (tl / "task_change.json").stat().st_mtime
+    again = study(tmp_path, "seed=0", "task_change.method=cadrl,tlcadrl")
+    assert again.returncode == 0, again.stderr[-3000:]
+    assert (tl / "task_change.json").stat().st_mtime == stamp  # a finished job is kept
+    report([str(sweep)])
+    table = (sweep / "report" / "task_change.md").read_text()
+    assert "| cadrl |" in table and "| tlcadrl |" in table and "30 episodes" in table
     assert "| AoI heuristic at its best speed |" in table
-    greedy, random = summary["heuristics"]["0"]["greedy"], summary["heuristics"]["0"]["random"]
-    assert len(greedy) == 2 and all(g < r for g, r in zip(greedy, random, strict=True))
-    assert fig.read_bytes()[:4] == b"\x89PNG"
-    stamp = (out / "seed0" / "phase1" / "cadrl" / "eval.json").stat().st_mtime
-    task_change.main(args)  # finished runs are reused
-    assert (out / "seed0" / "phase1" / "cadrl" / "eval.json").stat().st_mtime == stamp
-    other = [a if a != "1" else "2" for a in args]  # another meta-training budget, same --out
-    capsys.readouterr()
-    with pytest.raises(SystemExit) as error:
-        task_change.main(other)
-    assert error.value.code == 2
-    assert "error:" in capsys.readouterr().err  # one line naming the run dir and the overrides
+    assert (sweep / "report" / "fig7_task_change.png").read_bytes()[:4] == b"\x89PNG"
+
+
+@pytest.mark.slow  # about 4 minutes: every method's pretraining and both phases
+def test_every_method_of_the_task_change_study(tmp_path):
+    done = study(tmp_path, "seed=0")
+    assert done.returncode == 0, done.stderr[-3000:]
+    sweep = tmp_path / "outputs" / "experiments" / "fig7_task_change" / "smoke"
+    results = {r["method"]: r for r in (json.loads((j / "task_change.json").read_text())
+                                        for j in task_change.jobs(sweep))}  # fmt: skip
+    assert set(results) == set(task_change.METHODS)
+    for r in results.values():
+        check_curves(r, 30)
+    assert [e for e, _ in results["mlcadrl"]["curves"][0]][:3] == [0, 5, 10]  # 2 steps of K = 5
+
+
+def test_a_bad_task_change_option_is_one_line_and_exit_status_2(tmp_path):
+    env = {k: v for k, v in os.environ.items() if k != "HYDRA_FULL_ERROR"}
+    done = subprocess.run([sys.executable, "-m", "uav_torchrl.train", "experiment=fig7_task_change",
+                           "task_change.method=sac", f"hydra.run.dir={tmp_path / 'run'}"],
+                          capture_output=True, text=True, env=env, timeout=300)  # fmt: skip
+    assert done.returncode == 2, done.stderr[-2000:]
+    err = done.stderr.strip().splitlines()
+    assert "task_change.method='sac'" in err[0] and "Traceback" not in done.stderr
 
 
 def test_mean_and_95_percent_interval():
@@ -72,11 +108,3 @@ def test_a_run_dir_made_with_other_overrides_is_not_reused(tmp_path):
     with pytest.raises(ValueError, match=r"only there \['seed=0'\], only now \['seed=1'\]"):
         common.train(["trainer=smoke", "seed=1"], run, "cadrl")
     assert common.train(["trainer=smoke", "seed=0"], run, "cadrl") == run  # same: reused
-
-
-def test_a_bad_override_is_one_line_and_exit_status_2(tmp_path, capsys):
-    with pytest.raises(SystemExit) as error:
-        task_change.main(["--out", str(tmp_path), "--seeds", "0", "--", "agent.gamma=2.0"])
-    assert error.value.code == 2
-    err = capsys.readouterr().err
-    assert "gamma" in err and "Traceback" not in err and len(err.strip().splitlines()) == 1

@@ -39,7 +39,7 @@ def jobs(sweep):
 
 def test_the_paper_studies_and_ablations_are_all_there():
     assert {"fig3_convergence", "fig4_sensors", "fig5_sample_rate", "fig6_tasks",
-            "ablation_loss", "ablation_discrete_head", "ablation_schedule_head",
+            "fig7_task_change", "ablation_loss", "ablation_discrete_head", "ablation_schedule_head",
             "ablation_continuous", "ablation_maml", "ablation_weights", "ablation_solar",
             "optuna_cadrl"} <= set(STUDIES)  # fmt: skip
 

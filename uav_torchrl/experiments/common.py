@@ -1,4 +1,4 @@
-"""What the experiment scripts share: composing the train config, training a run (or reusing
+"""What the experiment studies share: composing the train config, training a run (or reusing
 one that finished, so an interrupted study continues where it stopped), reading a run's
 curve (and, re-exported, the mean and 95% interval over seeds)."""
 
@@ -12,7 +12,9 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from hydra import compose, initialize_config_dir
+from hydra.core.global_hydra import GlobalHydra
 from hydra.errors import HydraException
+from hydra.initialize import get_gh_backup, restore_gh_from_backup
 from omegaconf import DictConfig
 
 from uav_torchrl.cli import CONF_DIR
@@ -23,9 +25,22 @@ from uav_torchrl.training.logging import read_rows
 
 
 def train_config(overrides: Sequence[str]) -> DictConfig:
-    """The train entry point's config with ``overrides`` (as on the command line)."""
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        return compose("config", overrides=list(overrides))
+    """The train entry point's config with ``overrides`` (as on the command line); also inside
+    a running Hydra job (a study's job composes its runs' configs), whose Hydra state is put
+    back afterwards."""
+    backup = get_gh_backup()
+    GlobalHydra.instance().clear()
+    try:
+        with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+            return compose("config", overrides=list(overrides))
+    finally:
+        restore_gh_from_backup(backup)
+
+
+def quoted(path: Path | str) -> str:
+    """``path`` as a quoted override value: a study's job folders have ``=`` and ``,`` in
+    their names (``1_seed=0,task_change.method=cadrl``), which Hydra's parser would split."""
+    return '"' + str(path).replace("\\", "\\\\").replace('"', '\\"') + '"'
 
 
 def train(overrides: Sequence[str], run_dir: Path, name: str) -> Path:
@@ -47,7 +62,7 @@ def train(overrides: Sequence[str], run_dir: Path, name: str) -> Path:
     run_dir.mkdir(parents=True, exist_ok=True)
     record.write_text(json.dumps(overrides))
     if (run_dir / "checkpoints" / "last.pt").exists():
-        overrides.append(f"resume={run_dir}")
+        overrides.append(f"resume={quoted(run_dir)}")
     experiment = Experiment(train_config(overrides), run_dir, name=name)
     if experiment.run() is None:  # a stop signal: the run checkpointed; stop the whole study
         signum = experiment.stopped_by
@@ -86,4 +101,4 @@ def curve(run_dir: Path, metric: str = "eval/cost") -> list[tuple[float, float]]
             if metric in r]  # fmt: skip
 
 
-__all__ = ["curve", "mean_ci", "meta_frames", "study_errors", "train", "train_config"]
+__all__ = ["curve", "mean_ci", "meta_frames", "quoted", "study_errors", "train", "train_config"]

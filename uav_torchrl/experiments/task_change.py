@@ -1,44 +1,50 @@
-"""The task-change experiment (paper Fig. 7): ``python -m uav_torchrl.experiments.task_change
-[--seeds 0 1 2] [--out outputs/task_change] [--episodes 1500]``.
+"""The task-change experiment (paper Fig. 7) as a Hydra study:
+``python -m uav_torchrl.train -m experiment=fig7_task_change [budget=smoke|reduced|default|paper]``,
+then ``python -m uav_torchrl.report outputs/experiments/fig7_task_change/<budget>``.
 
-Every method learns a held-out 16-SN task for ``episodes`` episodes, then the task switches to
-a 12-SN layout at new positions for as many more (both padded to 20 sensors, drawn from
-``env.task_seed`` 101 and 102, outside the meta-training task stream):
+Every method learns a held-out 16-SN task for ``task_change.episodes`` episodes, then the task
+switches to a 12-SN layout at new positions for as many more (``task_change.tasks``: both padded
+to 20 sensors, drawn from ``env.task_seed`` 101 and 102, outside the meta-training task stream).
+A job of the study is one method (``task_change.method``) and one seed:
 
-- ``mlcadrl``: each task starts from the meta-policy (``agent=mlcadrl``, default budget): 2 inner
-  steps of K = 5 trajectories (10 episodes), then CADRL's TRPO fine-tuning from the adapted
-  actor.
-- ``tlcadrl``: CADRL trained on the default 20-SN task (``make train``'s budget) fine-tuned on
-  the first task, its weights carried across the switch.
+- ``mlcadrl``: each task starts from the meta-policy (``agent=mlcadrl``,
+  ``task_change.meta_iterations``): ``task_change.adapt_steps`` inner steps of K = 5
+  trajectories, then CADRL's TRPO fine-tuning from the adapted actor.
+- ``tlcadrl``: CADRL trained on the default 20-SN task (``task_change.source_frames``) fine-tuned
+  on the first task, its weights carried across the switch.
 - ``cadrl``: CADRL from scratch on each task.
 - ``cadrl_dr``: domain-randomised CADRL (``agent=cadrl_dr``, as many frames as the
   meta-training), fine-tuned on each task from its pretrained policy.
 
-Fine-tuning is CADRL's TRPO with batches of 10 whole episodes, evaluated (deterministic, 20
-episodes of seed + 1, the same for every method) before training and after every batch. Writes
-``<out>/task_change.json`` (every curve), ``task_change.md`` (the table of the cost 0, 10, 50,
-200 and ``episodes`` episodes after the switch, mean and 95% interval over seeds, with each
-method's pretraining budget, and the AoI heuristic's and random's cost on the same evaluation
-episodes) and the figure ``--figure``. Finished runs are reused, so an
-interrupted study continues where it stopped.
+A job pretrains what its method starts from (in ``<job>/pretrain/``), then fine-tunes with
+CADRL's TRPO in batches of 10 whole episodes, evaluated (deterministic, 20 episodes of seed + 1,
+the same for every method) before training and after every batch (``<job>/phase<k>/``). It writes
+``<job>/task_change.json``: its two curves, its pretraining budget and the AoI heuristics' and
+random's cost on the same evaluation episodes. Finished runs are reused and killed ones resumed,
+so a study launched again continues where it stopped. The report (:func:`write_report`) puts the
+jobs together: ``task_change.json`` (every curve), ``task_change.md`` (the cost 0, 10, 50, 200 and
+``episodes`` episodes after the switch, mean and 95% interval over seeds) and the figure.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
+from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 from hydra.utils import instantiate
+from omegaconf import DictConfig, OmegaConf
 
 from uav_torchrl.agents.heuristics import BASELINE_NAMES, evaluate_baselines
 from uav_torchrl.envs import default_task
+from uav_torchrl.errors import ConfigError, check_choice, check_number
 from uav_torchrl.evaluate import load_agent
 from uav_torchrl.experiments.common import (
     curve,
     mean_ci,
     meta_frames,
-    study_errors,
+    quoted,
     train,
     train_config,
 )
@@ -46,11 +52,27 @@ from uav_torchrl.meta.adaptation import adaptation_curve
 from uav_torchrl.training.checkpoint import rng_state, save_checkpoint
 
 METHODS = ("mlcadrl", "tlcadrl", "cadrl", "cadrl_dr")
-TASKS = (["env.n_sensors=16", "env.max_sensors=20", "env.task_seed=101"],
-         ["env.n_sensors=12", "env.max_sensors=20", "env.task_seed=102"])  # fmt: skip
 QUIET = ["logger=none", "compare_baselines=false", "trainer.progress=false"]
-ADAPT_STEPS = 2  # MLCADRL's inner steps on a new task (K = 5 trajectories each)
 MARKS = (0, 10, 50, 200)  # episodes after the switch in the table (and the last one)
+RESULT = "task_change.json"  # a job's result, in its dir
+
+
+def options(cfg: DictConfig) -> dict[str, Any]:
+    """The checked ``task_change`` options of a job's config."""
+    t = OmegaConf.to_container(cfg.task_change, resolve=True)
+    t.pop("budgets", None)
+    check_choice("task_change.method", t["method"], METHODS)
+    check_number("task_change.adapt_steps", t["adapt_steps"], 1, integer=True)
+    check_number("task_change.episodes", t["episodes"], 10 * t["adapt_steps"] + 10, integer=True)
+    if t["episodes"] % 10:
+        raise ConfigError("task_change.episodes", t["episodes"], "a multiple of 10 (batches of "
+                          "10 whole episodes)")  # fmt: skip
+    check_number("task_change.meta_iterations", t["meta_iterations"], 1, integer=True)
+    check_number("task_change.source_frames", t["source_frames"], 1000, integer=True)
+    if len(t["tasks"]) != 2:
+        raise ConfigError("task_change.tasks", t["tasks"], "two lists of env overrides (the "
+                          "task before the switch and the one after)")  # fmt: skip
+    return t
 
 
 def finetune_overrides(seed: int, episodes: int) -> list[str]:
@@ -63,24 +85,33 @@ def finetune_overrides(seed: int, episodes: int) -> list[str]:
     ]  # fmt: skip
 
 
-def pretrain(seed: int, out: Path, meta_iterations: int, source_frames: int,
-             extra: list[str]) -> dict[str, Path]:  # fmt: skip
-    """The meta-policy, the domain-randomised policy (as many frames) and the TL source."""
-    base = out / f"seed{seed}" / "pretrain"
+def pretrain(method: str, seed: int, base: Path, meta_iterations: int, source_frames: int,
+             extra: Sequence[str]) -> tuple[Path | None, str]:  # fmt: skip
+    """What ``method`` starts from (the meta-policy, the domain-randomised policy of as many
+    frames, the TL source; CADRL: nothing) and its budget in words."""
     frames = meta_frames(meta_iterations, extra)
-    meta = ["agent=mlcadrl", f"trainer.total_frames={frames}",
-            f"trainer.eval_interval={meta_iterations}"]  # fmt: skip
-    runs = {
-        "mlcadrl": (meta, "mlcadrl"),
-        "cadrl_dr": (["agent=cadrl_dr", f"trainer.total_frames={frames}"], "cadrl_dr"),
-        "source": (["agent=cadrl", f"trainer.total_frames={source_frames}"], "cadrl"),
-    }
-    return {key: train([*QUIET, f"seed={seed}", *o, *extra], base / key, name)
-            for key, (o, name) in runs.items()}  # fmt: skip
+    if method == "cadrl":
+        return None, "none"
+    if method == "tlcadrl":
+        o, budget = (
+            ["agent=cadrl", f"trainer.total_frames={source_frames}"],
+            (f"{source_frames / 1e3:g}k frames on the 20-SN task"),
+        )
+    elif method == "mlcadrl":
+        o = ["agent=mlcadrl", f"trainer.total_frames={frames}",
+             f"trainer.eval_interval={meta_iterations}"]  # fmt: skip
+        budget = f"{frames / 1e6:g}M frames meta-training"
+    else:
+        o, budget = (
+            ["agent=cadrl_dr", f"trainer.total_frames={frames}"],
+            (f"{frames / 1e6:g}M frames across tasks"),
+        )
+    name = "cadrl" if method == "tlcadrl" else method
+    return train([*QUIET, f"seed={seed}", *o, *extra], base / method, name), budget
 
 
-def adapt_meta_policy(meta_run: Path, task: list[str], seed: int,
-                      out: Path) -> tuple[list, Path]:  # fmt: skip
+def adapt_meta_policy(meta_run: Path, task: list[str], seed: int, out: Path,
+                      steps: int) -> tuple[list, Path]:  # fmt: skip
     """MLCADRL's start on a task: its adaptation curve (episodes 0, 5, 10) on the fine-tuning
     runs' evaluation episodes, and a checkpoint of the adapted actor (with the meta-training's
     critic, when it trained one) to fine-tune from."""
@@ -95,7 +126,7 @@ def adapt_meta_policy(meta_run: Path, task: list[str], seed: int,
     adapt_env = instantiate(cfg.env, batch_size=[agent.trajectories], seed=seed, device="cpu")
     points, params = adaptation_curve(
         agent.maml, adapt_env, eval_env, env_task, trajectories=agent.trajectories,
-        steps=ADAPT_STEPS, gamma=agent.gamma, lmbda=agent.lmbda, values=agent._values(),
+        steps=steps, gamma=agent.gamma, lmbda=agent.lmbda, values=agent._values(),
         normalize=agent.normalize, seed=seed,
     )  # fmt: skip
     adapted = {k.removeprefix("actor."): v[0] for k, v in params.items()}
@@ -113,40 +144,51 @@ def adapt_meta_policy(meta_run: Path, task: list[str], seed: int,
     return curve_points, init
 
 
-def heuristic_costs(seed: int) -> dict[str, list[float]]:
+def heuristic_costs(seed: int, tasks: Sequence[list[str]]) -> dict[str, list[float]]:
     """The heuristics' cost on each task's evaluation episodes (those of the
     fine-tuning runs): ``{"greedy": [task 0, task 1], "greedy_tuned": [...], ...}``."""
     out: dict[str, list[float]] = {}
-    for task in TASKS:
+    for task in tasks:
         env = instantiate(train_config(["agent=cadrl", *task]).env, batch_size=[20], device="cpu")
         for label, metrics in evaluate_baselines(env, seed + 1, 20).items():
             out.setdefault(label, []).append(metrics["cost"].double().mean().item())
     return out
 
 
-def run_seed(seed: int, out: Path, episodes: int, meta_iterations: int, source_frames: int,
-             extra: list[str]) -> dict:  # fmt: skip
-    """Every method's two phases for one seed: ``{method: [phase curve, phase curve]}``."""
-    sources = pretrain(seed, out, meta_iterations, source_frames, extra)
-    curves: dict[str, list] = {m: [] for m in METHODS}
-    carried = sources["source"]
-    for phase, task in enumerate(TASKS):
-        base = out / f"seed{seed}" / f"phase{phase}"
+def run_job(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
+    """One job of the study (``task_change.method`` at ``seed``): its pretraining, both phases
+    and the heuristics on the same episodes; writes and returns ``<run_dir>/task_change.json``
+    (a finished job's is read back)."""
+    t, seed = options(cfg), int(cfg.seed)
+    path = run_dir / RESULT
+    if path.is_file():
+        return json.loads(path.read_text())
+    method, episodes, extra = t["method"], t["episodes"], list(t["overrides"])
+    source, budget = pretrain(method, seed, run_dir / "pretrain", t["meta_iterations"],
+                              t["source_frames"], extra)  # fmt: skip
+    curves, carried = [], source
+    for phase, task in enumerate(t["tasks"]):
+        base = run_dir / f"phase{phase}"
         tune = [*finetune_overrides(seed, episodes), *task, *extra]
-        start, init = adapt_meta_policy(sources["mlcadrl"], task, seed, base / "mlcadrl")
-        offset = start[-1][0]
-        ml = [*tune, "agent=tlcadrl", f"agent.init_from={init}",
-              f"trainer.total_frames={int((episodes - offset) * 100)}"]  # fmt: skip
-        ml_curve = curve(train(ml, base / "mlcadrl" / "run", "mlcadrl"))
-        curves["mlcadrl"].append(start + [(e + offset, c) for e, c in ml_curve[1:]])
-        tl = train([*tune, "agent=tlcadrl", f"agent.init_from={carried}"], base / "tlcadrl",
-                   "tlcadrl")  # fmt: skip
-        curves["tlcadrl"].append(curve(tl))
-        carried = tl  # its weights cross the switch
-        curves["cadrl"].append(curve(train([*tune, "agent=cadrl"], base / "cadrl", "cadrl")))
-        dr = [*tune, "agent=tlcadrl", f"agent.init_from={sources['cadrl_dr']}"]
-        curves["cadrl_dr"].append(curve(train(dr, base / "cadrl_dr", "cadrl_dr")))
-    return curves
+        if method == "mlcadrl":
+            start, init = adapt_meta_policy(source, task, seed, base / "adapted", t["adapt_steps"])
+            offset = start[-1][0]
+            ml = [*tune, "agent=tlcadrl", f"agent.init_from={quoted(init)}",
+                  f"trainer.total_frames={int((episodes - offset) * 100)}"]  # fmt: skip
+            tuned = curve(train(ml, base / "run", "mlcadrl"))
+            curves.append(start + [(e + offset, c) for e, c in tuned[1:]])
+        elif method == "cadrl":
+            curves.append(curve(train([*tune, "agent=cadrl"], base / "run", "cadrl")))
+        else:  # tlcadrl carries its weights across the switch; cadrl_dr restarts from its own
+            start = [*tune, "agent=tlcadrl", f"agent.init_from={quoted(carried)}"]
+            run = train(start, base / "run", method)
+            curves.append(curve(run))
+            carried = run if method == "tlcadrl" else source
+    result = {"method": method, "seed": seed, "episodes": episodes, "budget": budget,
+              "curves": curves, "heuristics": heuristic_costs(seed, t["tasks"]),
+              "objective": curves[-1][-1][1]}  # fmt: skip
+    path.write_text(json.dumps(result, indent=1))
+    return result
 
 
 def cost_at(points: list[tuple[float, float]], episodes: float) -> float:
@@ -161,7 +203,7 @@ def table(results: dict[int, dict], episodes: int, budgets: dict[str, str],
     marks = (*(m for m in MARKS if m < episodes), episodes)
     head = " | ".join(f"{m} episodes" for m in marks)
     lines = [f"| method | pretraining | {head} |", "|---|---|" + "---:|" * len(marks)]
-    for method in METHODS:
+    for method in next(iter(results.values())):
         cells = []
         for mark in marks:
             mean, half = mean_ci([cost_at(r[method][1], mark) for r in results.values()])
@@ -183,7 +225,7 @@ def figure(results: dict[int, dict], episodes: int, path: Path,
     from uav_torchrl.plots import plt, save_figure  # the Agg backend
 
     fig, ax = plt.subplots(figsize=(8, 4.5))
-    for i, method in enumerate(METHODS):
+    for i, method in enumerate(next(iter(results.values()))):
         for phase in (0, 1):
             grid = [e for e, _ in next(iter(results.values()))[method][phase]]
             stats = [mean_ci([cost_at(r[method][phase], x) for r in results.values()])
@@ -207,57 +249,38 @@ def figure(results: dict[int, dict], episodes: int, path: Path,
     save_figure(fig, ax, path)
 
 
-def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog="python -m uav_torchrl.experiments.task_change")
-    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
-    parser.add_argument("--out", type=Path, default=Path("outputs/task_change"))
-    parser.add_argument("--episodes", type=int, default=1500, help="episodes per task")
-    parser.add_argument(
-        "--meta-iterations",
-        type=int,
-        default=300,
-        help="MLCADRL's meta-training budget (DR-CADRL gets as many frames)",
-    )
-    parser.add_argument(
-        "--source-frames",
-        type=int,
-        default=300000,
-        help="TLCADRL's training on its source task (make train's budget)",
-    )
-    parser.add_argument("--figure", type=Path, default=Path("docs/figures/fig7_task_change.png"))
-    parser.add_argument(
-        "overrides",
-        nargs="*",
-        help="config overrides for every run (key=value; after -- when they follow --seeds)",
-    )
-    args = parser.parse_args(argv)
-    if args.episodes % 10 or args.episodes <= 10 * ADAPT_STEPS:
-        parser.error(f"--episodes {args.episodes}: a multiple of 10 above {10 * ADAPT_STEPS}")
-    with study_errors(parser.prog):
-        report(args)
+def jobs(study: Path) -> list[Path]:
+    """The job dirs of a task-change study (those holding a ``task_change.json``)."""
+    if (study / RESULT).is_file():
+        return [study]
+    return sorted(p.parent for p in study.glob(f"*/{RESULT}"))
 
 
-def report(args: argparse.Namespace) -> None:
-    """Runs (or reuses) every seed's runs and writes the curves, the table and the figure."""
-    results = {s: run_seed(s, args.out, args.episodes, args.meta_iterations,
-                           args.source_frames, args.overrides) for s in args.seeds}  # fmt: skip
-    frames = meta_frames(args.meta_iterations, args.overrides)
-    budgets = {"mlcadrl": f"{frames / 1e6:g}M frames meta-training",
-               "cadrl_dr": f"{frames / 1e6:g}M frames across tasks",
-               "tlcadrl": f"{args.source_frames / 1e3:g}k frames on the 20-SN task",
-               "cadrl": "none"}  # fmt: skip
-    heuristics = {s: heuristic_costs(s) for s in args.seeds}
-    summary = {"episodes": args.episodes, "seeds": args.seeds, "budgets": budgets,
+def write_report(dirs: Sequence[Path], out: Path) -> dict[str, Path]:
+    """The study's ``task_change.json`` (every curve), ``task_change.md`` and figure under
+    ``out``, from its jobs' results; every method must have the same seeds and episodes."""
+    found = [json.loads((job / RESULT).read_text()) for d in dirs for job in jobs(d)]
+    if not found:
+        raise ValueError(f"no {RESULT} under {[str(d) for d in dirs]}")
+    by_method: dict[str, dict[int, dict]] = {}
+    for job in found:
+        by_method.setdefault(job["method"], {})[job["seed"]] = job
+    seeds = {m: sorted(r) for m, r in by_method.items()}
+    episodes = {job["episodes"] for job in found}
+    if len(episodes) > 1 or len({tuple(s) for s in seeds.values()}) > 1:
+        raise ValueError(f"the jobs differ: episodes {sorted(episodes)}, seeds per method {seeds}")
+    (episodes,) = episodes
+    methods = [m for m in METHODS if m in by_method]
+    results = {s: {m: by_method[m][s]["curves"] for m in methods}
+               for s in next(iter(seeds.values()))}  # fmt: skip
+    heuristics = {s: by_method[methods[0]][s]["heuristics"] for s in results}
+    budgets = {m: next(iter(by_method[m].values()))["budget"] for m in methods}
+    out.mkdir(parents=True, exist_ok=True)
+    summary = {"episodes": episodes, "seeds": sorted(results), "budgets": budgets,
                "curves": {str(s): r for s, r in results.items()},
                "heuristics": {str(s): h for s, h in heuristics.items()}}  # fmt: skip
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "task_change.json").write_text(json.dumps(summary, indent=1))
-    text = table(results, args.episodes, budgets, heuristics)
-    (args.out / "task_change.md").write_text(text + "\n")
-    figure(results, args.episodes, args.figure, heuristics)
-    print(text)
-    print(f"wrote {args.out / 'task_change.json'}, {args.out / 'task_change.md'}, {args.figure}")
-
-
-if __name__ == "__main__":
-    main()
+    (out / RESULT).write_text(json.dumps(summary, indent=1))
+    (out / "task_change.md").write_text(table(results, episodes, budgets, heuristics) + "\n")
+    figure(results, episodes, out / "fig7_task_change.png", heuristics)
+    return {"json": out / RESULT, "table": out / "task_change.md",
+            "figure": out / "fig7_task_change.png"}  # fmt: skip
