@@ -3,6 +3,7 @@ loads with ``torch.load(weights_only=True)``; written atomically, validated on l
 
 from __future__ import annotations
 
+import copy
 import os
 import random
 from pathlib import Path
@@ -46,11 +47,32 @@ def set_rng_state(state: dict[str, Any]) -> None:
 
 def save_checkpoint(path: Path, payload: dict[str, Any]) -> None:
     """Writes ``payload`` (plus the format tag) to ``path`` atomically: a kill mid-write leaves the
-    previous checkpoint intact."""
+    previous checkpoint intact. A tensor that views part of a larger storage is written as its
+    own copy: ``torch.save`` writes a view's whole storage (the filled rows of a replay buffer
+    would otherwise cost its whole preallocated capacity: 38 MB instead of 0.5 MB for 2000 of
+    100k DQN transitions)."""
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(path.suffix + ".tmp")
-    torch.save({"format": FORMAT, **payload}, tmp)
+    torch.save({"format": FORMAT, **_compact(payload)}, tmp)
     os.replace(tmp, path)
+
+
+def _compact(tree: Any) -> Any:
+    """``tree`` with every tensor that views a larger storage replaced by a copy of its own."""
+    if isinstance(tree, torch.Tensor):
+        whole = tree.untyped_storage().nbytes()
+        return tree.clone() if whole > tree.numel() * tree.element_size() else tree
+    if isinstance(tree, dict):  # a copy of the same type (a state_dict keeps its _metadata)
+        changed = {k: c for k, v in tree.items() if (c := _compact(v)) is not v}
+        if changed:
+            tree = copy.copy(tree)
+            tree.update(changed)
+        return tree
+    if isinstance(tree, list | tuple) and not isinstance(tree, torch.Size):
+        items = [_compact(v) for v in tree]
+        if any(c is not v for c, v in zip(items, tree, strict=True)):
+            return items if isinstance(tree, list) else tuple(items)
+    return tree
 
 
 def load_checkpoint(path: Path) -> dict[str, Any]:
