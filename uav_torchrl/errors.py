@@ -40,6 +40,10 @@ class ConfigError(ValueError):
         return err
 
 
+class RunDirError(ValueError):
+    """A run dir that holds a run which this command would replace (``existing=``)."""
+
+
 class TrainingDivergedError(RuntimeError):
     """The policy's parameters or a loss turned NaN or infinite during training."""
 
@@ -75,19 +79,21 @@ def check_number(field: str, value: Any, low: float = -math.inf, high: float = m
                  low_open: bool = False, high_open: bool = False,
                  integer: bool = False) -> None:  # fmt: skip
     """Raises a :class:`ConfigError` unless ``value`` is a (finite, for closed bounds) number
-    in the interval; ``integer`` asks for an int."""
+    in the interval; ``integer`` asks for an int. The message says whether the type or the
+    value is wrong (``seed='abc' is not an int``, ``max_kl=-1 out of range``)."""
     kind = int if integer else (int, float)
-    ok = isinstance(value, kind) and not isinstance(value, bool)
-    if ok:
-        ok = (value > low if low_open else value >= low) and (
-            value < high if high_open else value <= high
-        )
-        ok = ok and not math.isnan(value)
+    typed = isinstance(value, kind) and not isinstance(value, bool)
+    ok = (
+        typed
+        and (value > low if low_open else value >= low)
+        and (value < high if high_open else value <= high)
+    )  # False for NaN too
     if not ok:
         lo = "(" if low_open or math.isinf(low) else "["
         hi = ")" if high_open or math.isinf(high) else "]"
-        what = "an int in" if integer else "a number in"
-        raise ConfigError(field, value, f"{what} {lo}{_bound(low)}, {_bound(high)}{hi}")
+        what = "an int" if integer else "a number"
+        problem = "out of range" if typed else f"is not {what}"
+        raise ConfigError(field, value, f"{what} in {lo}{_bound(low)}, {_bound(high)}{hi}", problem)
 
 
 def _bound(x: float) -> str:

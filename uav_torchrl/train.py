@@ -3,7 +3,9 @@
 The run dir gets ``.hydra/``, ``train.log``, ``metrics.csv``, ``checkpoints/last.pt``,
 ``eval.json`` and, on the UAV task, ``baselines.json`` (the AoI heuristic and random on the same
 evaluation episodes). ``resume=RUN_DIR`` continues an interrupted run with the config it was
-trained with. Exit statuses: :mod:`uav_torchrl.errors` (``--help`` lists them).
+trained with. A run dir that already holds a run is refused unless ``existing=continue``
+(resume or keep it) or ``existing=overwrite`` (replace it) says what to do with it. Exit
+statuses: :mod:`uav_torchrl.errors` (``--help`` lists them).
 """
 
 from __future__ import annotations
@@ -20,14 +22,21 @@ from omegaconf import DictConfig
 
 from uav_torchrl.agents.heuristics import evaluate_baselines
 from uav_torchrl.cli import entry_point
-from uav_torchrl.errors import EXIT_SIGNAL_BASE, check_choice
+from uav_torchrl.errors import EXIT_SIGNAL_BASE, RunDirError, check_choice
 from uav_torchrl.training.evaluation import format_table, summarize
 from uav_torchrl.training.experiment import Experiment
-from uav_torchrl.training.resume import checkpoint_path, resumed_config, with_resumable_keys
+from uav_torchrl.training.resume import (
+    EXISTING,
+    clear_run,
+    existing_action,
+    held_frames,
+    resumed_choices,
+    resumed_config,
+    with_resumable_keys,
+)
 from uav_torchrl.utils import tune_allocator
 
 log = logging.getLogger("uav_torchrl.train")
-EXISTING = ("fresh", "continue")  # what a run does in a run dir that holds an earlier run
 
 
 @hydra.main(config_path="conf", config_name="config", version_base="1.3")
@@ -42,30 +51,35 @@ def main(cfg: DictConfig) -> float:
 
         return run_job(cfg, Path(hc.runtime.output_dir))["objective"]
     name = hc.runtime.choices["agent"]
+    choices = {g: c for g, c in hc.runtime.choices.items() if not g.startswith("hydra/")}
     run_dir = Path(hc.runtime.output_dir)
-    continuing = False
-    check_choice("existing", cfg.get("existing", "fresh"), EXISTING)
-    if cfg.get("existing", "fresh") == "continue" and not cfg.get("resume"):
-        done = (
-            json.loads((run_dir / "eval.json").read_text())
-            if (run_dir / "eval.json").is_file()
-            else None
+    check_choice("existing", cfg.existing, EXISTING)
+    action = "new" if cfg.resume else existing_action(run_dir, cfg.existing,
+                                                      cfg.trainer.total_frames)  # fmt: skip
+    if action == "refuse":
+        raise RunDirError(
+            f"{shown_path(run_dir)} holds a run ({held_frames(run_dir)} frames); pass "
+            "existing=continue to resume it or existing=overwrite to replace it"
         )
-        if done is not None and done["frames"] >= cfg.trainer.total_frames:  # a finished job
-            log.info("%s finished earlier (existing=continue): kept as it is", run_dir)
-            return objective(done["metrics"])
-        if checkpoint_path(run_dir).is_file():  # stopped, or finished with a smaller budget
-            cfg.resume = str(run_dir)
-            continuing = True
-    if cfg.get("resume"):
+    if action == "keep":  # a finished job
+        log.info("%s finished earlier (existing=continue): kept as it is", run_dir)
+        return objective(json.loads((run_dir / "eval.json").read_text())["metrics"])
+    if action == "overwrite":  # existing=overwrite, or continue with nothing to resume
+        clear_run(run_dir, run_dir / f"{hc.job.name}.log")
+        log.info("%s held a run (existing=%s): its files deleted, training anew", run_dir,
+                 cfg.existing)  # fmt: skip
+    if action == "resume":  # stopped, or finished with a smaller budget
+        cfg.resume = str(run_dir)
+    if cfg.resume:
         composed = cfg
         cfg, checkpoint = resumed_config(cfg, hc.overrides.task, hc.runtime.choices)
-        if continuing:  # the study's budget as its files now say, not the checkpoint's
+        if action == "resume":  # the study's budget as its files now say, not the checkpoint's
             cfg = with_resumable_keys(cfg, composed)
         name = checkpoint.get("name", name)
+        choices = resumed_choices(checkpoint, choices)
         log.info("resuming %s at iteration %d (%d frames)", cfg.resume, checkpoint["iteration"],
                  checkpoint["frames"])  # fmt: skip
-    experiment = Experiment(cfg, run_dir, name=name)
+    experiment = Experiment(cfg, run_dir, name=name, choices=choices)
     report = experiment.run()
     if report is None:
         stopped(experiment)
@@ -81,6 +95,14 @@ def main(cfg: DictConfig) -> float:
     log.info("results:\n%s", format_table(rows))
     log.info("run dir: %s", experiment.run_dir)
     return objective(report["metrics"])
+
+
+def shown_path(path: Path) -> str:
+    """``path`` as a user would type it: relative to the working dir when it lies inside."""
+    try:
+        return str(path.resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(path)
 
 
 def objective(metrics: dict) -> float:

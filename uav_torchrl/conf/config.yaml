@@ -14,7 +14,7 @@ defaults:
 seed: 0                      # seeds torch, the training env (seed) and the evaluation env (seed + 1)
 device: cpu                  # where envs and networks live (cpu or cuda)
 resume: null                 # RUN_DIR of an interrupted run: continue it with its own config (budgets, logging and device may be overridden)
-existing: fresh              # a run dir holding an earlier run: fresh (train anew over it) | continue (keep it if finished, resume it if checkpointed; the studies' default)
+existing: refuse             # a run dir that holds a run (a checkpoint, metrics.csv or eval.json): refuse (an error, exit 2) | continue (keep it if finished, resume it if checkpointed; the studies' default) | overwrite (delete its files, train anew)
 compare_baselines: true      # after training on env=uav, print the AoI heuristics and random beside it
 compare_planner: true        # ... and the planning reference (policy=planner's defaults; about 0.5 s an episode here)
 

@@ -88,10 +88,14 @@ class Experiment:
             ``device``, ``resume``).
         run_dir: the output folder (Hydra's run dir); replaced by ``cfg.resume`` when resuming.
         name: the agent's name in ``eval.json`` (the ``agent`` config choice).
+        choices: the config group choices (Hydra's ``runtime.choices``, ``{"agent": "cadrl",
+            ...}``), kept in the checkpoint so that a resume with another choice is named as
+            one; None when unknown.
     """
 
-    def __init__(self, cfg: DictConfig, run_dir: Path, name: str = "agent") -> None:
-        self.cfg, self.name = cfg, name
+    def __init__(self, cfg: DictConfig, run_dir: Path, name: str = "agent",
+                 choices: dict[str, Any] | None = None) -> None:  # fmt: skip
+        self.cfg, self.name, self.choices = cfg, name, choices
         resume = Path(cfg.resume) if cfg.get("resume") else None
         if resume is not None and resume.suffix == ".pt":  # RUN_DIR/checkpoints/last.pt
             resume = resume.parents[1]
@@ -411,6 +415,8 @@ class Experiment:
             "agent": self.agent.checkpoint_state(), "rng": rng_state(),
             "config": self._plain_config(),
         }  # fmt: skip
+        if self.choices is not None:
+            payload["choices"] = dict(self.choices)
         if isinstance(self.env, UAVDataCollectionEnv) and not self.multi_process:
             payload["env_rng"] = self.env.get_rng_state()
             payload["env_state"] = self.env.get_state()  # the in-flight episodes

@@ -1,10 +1,14 @@
 """``resume=RUN_DIR``: the config of a resumed run is the one its checkpoint was trained with;
 command-line overrides apply only to the keys that may change (:data:`RESUMABLE`), and an
-override of any other key to another value is an error naming the key and both values."""
+override of any other key to another value is an error naming the config group choice that
+differs, then the keys and both values. ``existing=``: what a train run does in a run dir that
+already holds a run (:func:`existing_action`)."""
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Iterator
+import json
+import shutil
+from collections.abc import Iterable, Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -12,6 +16,7 @@ from hydra.core.override_parser.overrides_parser import OverridesParser
 from omegaconf import DictConfig, OmegaConf
 
 from uav_torchrl.training.checkpoint import CheckpointError, load_checkpoint
+from uav_torchrl.training.logging import read_rows
 
 # Config keys a resumed run may change (budgets, logging, where it runs).
 RESUMABLE = (
@@ -48,6 +53,15 @@ ABSENT = {
     "agent.critic_schedule_head": "linear",
 }
 _MISSING = object()
+# existing=: refuse (the default: a one-line error) | continue (keep a finished run, resume a
+# checkpointed one; the studies') | overwrite (delete the earlier run's files, train anew)
+EXISTING = ("refuse", "continue", "overwrite")
+# A run dir holding any of these holds a run.
+RUN_FILES = ("checkpoints/last.pt", "metrics.csv", "eval.json")
+# What a train run writes (``existing=overwrite`` deletes them; its log file is emptied).
+RUN_OUTPUTS = ("checkpoints", "metrics.csv", "eval.json", "baselines.json", "wandb", "csv",
+               "tensorboard")  # fmt: skip
+SHOWN_CONFLICTS = 5  # keys named in a resume conflict (after the config group choices)
 
 
 def is_resumable(key: str) -> bool:
@@ -61,27 +75,35 @@ def checkpoint_path(run_dir: Path) -> Path:
 
 
 def resumed_config(
-    cfg: DictConfig, overrides: Iterable[str], groups: Iterable[str]
+    cfg: DictConfig, overrides: Iterable[str], groups: Mapping[str, Any] | Iterable[str]
 ) -> tuple[DictConfig, dict[str, Any]]:
     """The config to resume ``cfg.resume`` with, and its checkpoint.
 
     Args:
         cfg: the config Hydra composed for this command (its defaults plus ``overrides``).
         overrides: the command line's overrides (Hydra's ``overrides.task``).
-        groups: the config group names (Hydra's ``runtime.choices``): an override of a group
-            (``trainer=smoke``) stands for every key under it.
+        groups: the config group choices (Hydra's ``runtime.choices``), or their names: an
+            override of a group (``trainer=smoke``) stands for every key under it, and a
+            choice other than the checkpoint's (``choices``, saved since issue 22) is named
+            first.
 
     Raises:
         CheckpointError: the run dir has no readable checkpoint, or an override changes a key
-            that must stay as it was (the message names each such key and both values).
+            that must stay as it was. The one-line message names the differing group choices
+            (``this run was trained with agent=cadrl; you passed agent=dqn``), then at most
+            :data:`SHOWN_CONFLICTS` keys with both values.
     """
     run_dir = Path(cfg.resume)
     checkpoint = load_checkpoint(checkpoint_path(run_dir))
     saved: dict[str, Any] = checkpoint["config"]
     current = OmegaConf.to_container(cfg, resolve=True)
     merged = OmegaConf.create(saved)
-    conflicts = []
-    for key in _touched(overrides, set(groups)):
+    chosen = dict(groups) if isinstance(groups, Mapping) else {}
+    was_chosen: dict[str, Any] = checkpoint.get("choices") or {}
+    choices, keys = [], []  # conflicts: group choices; keys (overridden ones first)
+    touched = _touched(overrides, set(groups))
+    for name, key in sorted(touched, key=lambda t: t[0] in groups):  # keys, then groups
+        differ = []
         leaves = set(_leaves(_get(current, key), key)) | set(_leaves(_get(saved, key), key))
         for leaf in sorted(leaves):
             now, then = _get(current, leaf), _get(saved, leaf)
@@ -90,11 +112,13 @@ def resumed_config(
                 if now is not _MISSING:
                     OmegaConf.update(merged, leaf, now, force_add=True)
             elif now != then:
-                shown = "(absent)" if then is _MISSING else repr(then)
-                conflicts.append(f"{leaf}={now!r} (the run was trained with {shown})")
-    if conflicts:
+                differ.append(f"{leaf}={_shown(now)} (the run was trained with {_shown(then)})")
+        if differ and name in was_chosen and was_chosen[name] != chosen.get(name, _MISSING):
+            choices.append((f"{name}={was_chosen[name]}", f"{name}={chosen.get(name)}"))
+        keys += differ
+    if choices or keys:
         raise CheckpointError(
-            f"cannot resume {run_dir} with other values: {'; '.join(conflicts)}. Only "
+            f"cannot resume {run_dir} with other values: {_conflicts(choices, keys)}. Only "
             f"{', '.join(RESUMABLE[1:])} may change when resuming; start a new run to train "
             "with other values"
         )
@@ -102,14 +126,38 @@ def resumed_config(
     return merged, checkpoint
 
 
-def _touched(overrides: Iterable[str], groups: set[str]) -> list[str]:
-    """The dotted config keys the overrides set (a group's package for a group override)."""
+def _conflicts(choices: list[tuple[str, str]], keys: list[str]) -> str:
+    parts = []
+    if choices:
+        then, now = (" and ".join(c[i] for c in choices) for i in (0, 1))
+        parts.append(f"this run was trained with {then}; you passed {now}")
+    parts += keys[:SHOWN_CONFLICTS]
+    more = len(keys) - SHOWN_CONFLICTS
+    return "; ".join(parts) + (f"; and {more} more keys" if more > 0 else "")
+
+
+def _shown(value: Any) -> str:
+    return "(absent)" if value is _MISSING else repr(value)
+
+
+def resumed_choices(checkpoint: dict[str, Any], chosen: Mapping[str, Any]) -> dict | None:
+    """The config group choices a resumed run goes on with: the checkpoint's, with those of
+    the groups that may change (``logger``) as this command chose them; None for a checkpoint
+    that predates saving them."""
+    saved = checkpoint.get("choices")
+    if saved is None:
+        return None
+    return {**saved, **{g: c for g, c in chosen.items() if is_resumable(g.replace("/", "."))}}
+
+
+def _touched(overrides: Iterable[str], groups: set[str]) -> list[tuple[str, str]]:
+    """``(name, dotted key)`` of each override: a key for itself, a group for its package."""
     keys = []
     for override in OverridesParser.create().parse_overrides(list(overrides)):
         name = override.key_or_group
         if name.startswith("hydra") or name == "resume":
             continue
-        keys.append(name.replace("/", ".") if name in groups else name)
+        keys.append((name, name.replace("/", ".") if name in groups else name))
     return keys
 
 
@@ -142,3 +190,50 @@ def with_resumable_keys(resumed: DictConfig, composed: DictConfig) -> DictConfig
         if value is not _MISSING:
             OmegaConf.update(resumed, key, value, force_add=True, merge=False)
     return resumed
+
+
+def holds_run(run_dir: Path) -> bool:
+    """Whether ``run_dir`` holds a run (any of :data:`RUN_FILES`)."""
+    return any((run_dir / name).is_file() for name in RUN_FILES)
+
+
+def held_frames(run_dir: Path) -> int:
+    """The frames of the run ``run_dir`` holds: its ``eval.json``'s, else its ``metrics.csv``'s
+    last row's, else its checkpoint's."""
+    if (run_dir / "eval.json").is_file():
+        return int(json.loads((run_dir / "eval.json").read_text())["frames"])
+    if (run_dir / "metrics.csv").is_file() and (rows := read_rows(run_dir / "metrics.csv", 10**18)):
+        return int(rows[-1]["frames"])
+    ckpt = checkpoint_path(run_dir)
+    return int(load_checkpoint(ckpt)["frames"]) if ckpt.is_file() else 0
+
+
+def existing_action(run_dir: Path, existing: Any, total_frames: Any) -> str:
+    """What a train run does in ``run_dir`` (not a ``resume=``): ``"new"`` (it holds no run),
+    ``"refuse"`` (``existing=refuse``, or a value that is not one of :data:`EXISTING`),
+    ``"keep"`` (``existing=continue`` and its ``eval.json`` is of ``total_frames`` or more),
+    ``"resume"`` (``existing=continue`` and a checkpoint) or ``"overwrite"`` (``existing=
+    overwrite``, or ``continue`` with nothing to resume: train anew)."""
+    if not holds_run(run_dir):
+        return "new"
+    if existing == "overwrite":
+        return "overwrite"
+    if existing != "continue":
+        return "refuse"
+    done = run_dir / "eval.json"
+    if done.is_file() and json.loads(done.read_text())["frames"] >= total_frames:
+        return "keep"
+    return "resume" if checkpoint_path(run_dir).is_file() else "overwrite"
+
+
+def clear_run(run_dir: Path, log_file: Path) -> None:
+    """Deletes what an earlier run wrote into ``run_dir`` (:data:`RUN_OUTPUTS`; other files
+    stay) and empties ``log_file`` (the entry point's log, which Hydra has opened to append)."""
+    for name in RUN_OUTPUTS:
+        path = run_dir / name
+        if path.is_dir():
+            shutil.rmtree(path)
+        elif path.exists():
+            path.unlink()
+    if log_file.is_file():
+        log_file.write_bytes(b"")
