@@ -1,70 +1,207 @@
-"""What the Hydra entry points (``train``, ``evaluate``, ``meta_test``) share: the packaged config
-dir, the config resolvers their run dirs and help pages use, and :func:`entry_point`, which turns
-a user's mistake into one line and an exit status (``errors.EXIT_*``).
+"""What the Hydra entry points (``train``, ``evaluate``, ``meta_test``, ``plot_episode``) share:
+the packaged config dir, the config resolvers their run dirs and help pages use, and
+:func:`entry_point`, which turns a user's mistake into one line and an exit status
+(``errors.EXIT_*``). Hydra's own errors (an unknown key or group option, an override it cannot
+parse) get the same one line and exit status once this module is imported.
 
 Resolvers (registered on import, before Hydra composes a config):
 
 - ``${uav_run_dir:RESUME,DEFAULT}``: the resumed run's dir, else ``DEFAULT`` (a resumed run
   writes into its own dir, not into a new empty one).
-- ``${uav_output_subdir:RESUME}``: ``.hydra``, or none when resuming (the run dir keeps the
-  config it was started with).
+- ``${uav_output_subdir:RESUME}``: ``.hydra``, or none when the train run keeps the config its
+  run dir was started with: when resuming, and when the run dir holds a run that
+  ``existing=`` refuses, keeps or resumes (so a refused command changes none of its files).
 - ``${uav_flat:TEXT}``: ``TEXT`` with ``/`` as ``-`` (a multirun job over ``agent/loss=ppo``
   gets one flat folder).
-- ``${uav_groups:GROUP,...}``: the options of each config group with their one-line summaries
-  (an entry point's ``--help`` lists its own groups only).
+- ``${uav_groups:NAME,...}``: the options of config groups with their one-line summaries, for
+  ``--help``; a primary config's name (``config``, ``evaluate``) stands for every group its
+  defaults list names, each with the groups in its folder (``agent/loss``, ...), and the
+  launchers and sweepers Hydra can load.
+- ``${uav_config:}``: the composed config (without ``hydra``) as ``key=value`` lines, one line
+  (wrapped) per config node, for ``--help``.
 - ``${uav_mul:A,B,...}``, ``${uav_sum:A,B,...}``: products and sums of ints (an agent's budget
   in its own units, e.g. meta-iterations, as trainer frames).
 """
 
 from __future__ import annotations
 
+import difflib
 import functools
 import logging
 import os
 import shutil
 import sys
+import textwrap
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 from omegaconf import DictConfig, OmegaConf
 
-from uav_torchrl.errors import EXIT_BAD_INPUT, EXIT_DIVERGED, TrainingDivergedError, user_error
+from uav_torchrl.errors import (
+    EXIT_BAD_INPUT,
+    EXIT_DIVERGED,
+    ConfigError,
+    TrainingDivergedError,
+    check_number,
+    user_error,
+)
 
 CONF_DIR = Path(__file__).resolve().parent / "conf"
 log = logging.getLogger("uav_torchrl")
 # What a run dir holds before the run has produced anything: a failed start removes such a dir.
 _START_ONLY = {".hydra", "wandb", "csv", "tensorboard"}
+# Hydra's groups a user picks (the others are its internals, or set once in the configs).
+HYDRA_GROUPS = ("hydra/launcher", "hydra/sweeper")
+HINT = "(set HYDRA_FULL_ERROR=1 for the traceback)"
+HELP_WIDTH = 100
 
 
+# -- --help ---------------------------------------------------------------------------------------
 def group_options(group: str) -> list[tuple[str, str]]:
-    """``(option, summary)`` of a config group: its YAML files and their first comment line."""
+    """``(option, summary)`` of a config group: its options (for ``hydra/*``, every one Hydra
+    can load, installed plugins' included) and the first comment line of their YAML files (a
+    ``# @package`` line is not one)."""
     folder = CONF_DIR / group
-    if not folder.is_dir():
+    names = {p.stem for p in folder.glob("*.yaml")}
+    if group.startswith("hydra/"):
+        names |= set(_hydra_options(group))
+    if not names:
         raise ValueError(f"config group {group!r} does not exist under {CONF_DIR}")
     out = []
-    for path in sorted(folder.glob("*.yaml")):
-        first = path.read_text().splitlines()[0] if path.stat().st_size else ""
-        out.append((path.stem, first.removeprefix("#").strip() if first.startswith("#") else ""))
+    for name in sorted(names):
+        path = folder / f"{name}.yaml"
+        lines = path.read_text().splitlines() if path.is_file() else []
+        lines = lines[1:] if lines and lines[0].startswith("# @package") else lines
+        first = lines[0] if lines else ""
+        out.append((name, first.removeprefix("#").strip() if first.startswith("#") else ""))
     return out
 
 
-def _groups_help(*groups: str) -> str:
+def _hydra_options(group: str) -> list[str]:
+    """The options of a Hydra group on Hydra's config search path (its own, the installed
+    plugins', ours); none outside a Hydra app."""
+    from hydra.core.global_hydra import GlobalHydra
+
+    if not GlobalHydra.instance().is_initialized():
+        return []
+    return list(GlobalHydra.instance().config_loader().get_group_options(group))
+
+
+def config_groups(name: str) -> list[tuple[str, bool]]:
+    """``(group, chosen by hand)`` of ``name``: a group with the groups in its folder, or, for a
+    primary config (``CONF_DIR/<name>.yaml``), every group its defaults list names (a group its
+    defaults select by interpolation, ``agent_budget: ${agent}_${trainer}``, is not chosen by
+    hand) and :data:`HYDRA_GROUPS`."""
+    primary = CONF_DIR / f"{name}.yaml"
+    if not primary.is_file():
+        return [(g, True) for g in _with_subgroups(name)]
+    out: list[tuple[str, bool]] = []
+    for entry in OmegaConf.to_container(OmegaConf.load(primary)).get("defaults", []):
+        if not isinstance(entry, dict):  # _self_, or a config of the same level
+            continue
+        ((key, value),) = entry.items()
+        group = key.split()[-1].split("@")[0].lstrip("/")  # optional / override, @package
+        if group.startswith("hydra/") or any(group == g for g, _ in out):
+            continue
+        out += [(g, "${" not in str(value)) for g in _with_subgroups(group)]
+    return out + [(g, True) for g in HYDRA_GROUPS]
+
+
+def _with_subgroups(group: str) -> list[str]:
+    folder = CONF_DIR / group
+    subgroups = sorted({str(p.parent.relative_to(CONF_DIR)) for p in folder.rglob("*/*.yaml")})
+    return [group, *subgroups]
+
+
+def _groups_help(*names: str) -> str:
+    from hydra.core.hydra_config import HydraConfig
+
+    chosen = dict(HydraConfig.get().runtime.choices) if HydraConfig.initialized() else {}
     lines = []
-    for group in groups:
-        lines.append(f"{group}:")
+    for group, by_hand in [g for name in names for g in config_groups(name)]:
         options = group_options(group)
+        if not by_hand:  # names only, on (wrapped) lines of their own
+            listed = ", ".join(name for name, _ in options)
+            lines.append(_wrapped(f"{group}: (chosen by the other groups) {listed}"))
+            continue
+        lines.append(f"{group}:")
         width = max(len(name) for name, _ in options)
-        lines += [f"  {name:<{width}}  {summary}".rstrip() for name, summary in options]
-    return "\n".join(lines)
+        for name, summary in options:
+            summary += " (default)" if chosen.get(group) == name else ""
+            lines.append(f"  {name:<{width}}  {summary.strip()}".rstrip())
+    return _literal("\n".join(lines))
+
+
+def _config_help(*, _root_: DictConfig) -> str:
+    """The composed config without ``hydra``: one ``node: key=value ...`` line per config node
+    (the top-level keys first, without a node), wrapped."""
+    tree = OmegaConf.to_container(_root_, resolve=False)
+    tree.pop("hydra", None)
+    lines: list[str] = []
+
+    def walk(node: dict, path: str) -> None:
+        leaves = [f"{k}={_value(v)}" for k, v in node.items() if not _is_node(v)]
+        if leaves:
+            lines.append(_wrapped(" ".join(leaves), f"{path}: " if path else ""))
+        for k, v in node.items():
+            if _is_node(v):
+                walk(v, f"{path}.{k}" if path else str(k))
+
+    walk(tree, "")
+    return _literal("\n".join(lines))
+
+
+def _literal(text: str) -> str:
+    """``text`` as it reads inside Hydra's help template (a ``string.Template``: ``$$`` is a
+    ``$``, so an interpolation such as ``${seed}`` shows as written)."""
+    return text.replace("$", "$$")
+
+
+def _is_node(value: Any) -> bool:
+    return isinstance(value, dict) and bool(value)
+
+
+def _value(value: Any) -> str:
+    """A value as an override writes it (``null``, ``true``, ``[256,256]``)."""
+    if value is None:
+        return "null"
+    if isinstance(value, bool):
+        return str(value).lower()
+    if isinstance(value, list):
+        return "[" + ",".join(_value(v) for v in value) + "]"
+    if isinstance(value, dict):
+        return "{}"
+    text = str(value)
+    return repr(text) if not text or any(c.isspace() for c in text) else text
+
+
+def _wrapped(text: str, prefix: str = "") -> str:
+    return textwrap.fill(text, HELP_WIDTH, initial_indent=prefix, subsequent_indent="    ",
+                         break_long_words=False, break_on_hyphens=False)  # fmt: skip
+
+
+# -- run dirs -------------------------------------------------------------------------------------
+def _output_subdir(resume: Any, *, _root_: DictConfig) -> str | None:
+    if resume:
+        return None
+    output_dir = OmegaConf.select(_root_, "hydra.runtime.output_dir", default=None)
+    if not output_dir or "existing" not in _root_:  # not yet a job's dir, or not train's config
+        return ".hydra"
+    from uav_torchrl.training.resume import existing_action
+
+    total = OmegaConf.select(_root_, "trainer.total_frames", default=None)
+    action = existing_action(Path(output_dir), _root_.get("existing"), total)
+    return None if action in ("refuse", "keep", "resume") else ".hydra"
 
 
 def _register_resolvers() -> None:
     resolvers: dict[str, Callable[..., Any]] = {
         "uav_run_dir": lambda resume, default: str(resume) if resume else default,
-        "uav_output_subdir": lambda resume: None if resume else ".hydra",
+        "uav_output_subdir": _output_subdir,
         "uav_flat": lambda text: str(text).replace("/", "-"),
         "uav_groups": _groups_help,
+        "uav_config": _config_help,
         "uav_mul": lambda *xs: functools.reduce(lambda a, b: a * b, (int(x) for x in xs), 1),
         "uav_sum": lambda *xs: sum(int(x) for x in xs),
     }
@@ -73,44 +210,168 @@ def _register_resolvers() -> None:
             OmegaConf.register_new_resolver(name, fn)
 
 
-_register_resolvers()
-
-
+# -- errors ---------------------------------------------------------------------------------------
 def entry_point(main: Callable[[DictConfig], Any]) -> Callable[[DictConfig], Any]:
-    """Wraps a Hydra task function: an error the user can fix (a config value, a checkpoint, a
-    run dir: ``ValueError`` and its kin, see :func:`uav_torchrl.errors.user_error`) prints one
-    line on stderr and exits with ``EXIT_BAD_INPUT`` (``EXIT_DIVERGED`` for a run that turned
-    non-finite); ``HYDRA_FULL_ERROR=1`` raises it with its traceback instead. A run dir that the
-    failed start left empty (nothing but Hydra's files) is removed. Other errors are Hydra's
-    (a traceback, exit 1)."""
+    """Wraps a Hydra task function: the keys every entry point has (``seed``, ``device``) are
+    checked first, and an error the user can fix (a config value, a checkpoint, a run dir:
+    ``ValueError`` and its kin, see :func:`uav_torchrl.errors.user_error`) prints one line on
+    stderr and exits with ``EXIT_BAD_INPUT`` (``EXIT_DIVERGED`` for a run that turned
+    non-finite); ``HYDRA_FULL_ERROR=1`` raises it with its traceback instead. A run dir that
+    this failed start made (nothing but Hydra's files and empty logger folders) is removed; one
+    that was there before stays. Other errors are Hydra's (a traceback, exit 1)."""
 
     @functools.wraps(main)
     def wrapper(cfg: DictConfig) -> Any:
+        made = _made_by_this_start()
         try:
+            check_shared_keys(cfg)
             return main(cfg)
         except Exception as err:
             found = user_error(err)
-            if found is None or os.environ.get("HYDRA_FULL_ERROR") == "1":
+            if found is None or _full_error():
                 raise
-            _remove_if_empty(cfg)
-            print(f"error: {' '.join(str(found).split())}", file=sys.stderr)
-            print("(set HYDRA_FULL_ERROR=1 for the traceback)", file=sys.stderr)
-            sys.exit(EXIT_DIVERGED if isinstance(found, TrainingDivergedError) else EXIT_BAD_INPUT)
+            if made is not None:
+                _remove_if_empty(made)
+            _exit(found, EXIT_DIVERGED if isinstance(found, TrainingDivergedError) else None)
 
     return wrapper
 
 
-def _remove_if_empty(cfg: DictConfig) -> None:
+def check_shared_keys(cfg: DictConfig) -> None:
+    """``seed`` is an int in ``[0, inf)`` and ``device`` one torch has here (where a config has
+    them): checked before anything is built, so the message names the key."""
+    if "seed" in cfg:
+        check_number("seed", cfg.seed, 0, integer=True)
+    if "device" in cfg:
+        check_device("device", cfg.device)
+
+
+def check_device(field: str, value: Any) -> None:
+    """Raises a :class:`ConfigError` unless torch can place tensors on ``value`` here (``cpu``,
+    ``cuda``/``cuda:N`` with that GPU, ``mps`` where it exists)."""
+    import torch
+
+    available = ["cpu"]
+    if torch.cuda.is_available():
+        available += ["cuda"] + [f"cuda:{i}" for i in range(torch.cuda.device_count())]
+    if torch.backends.mps.is_available():
+        available.append("mps")
+    allowed = ", ".join(available)
+    try:
+        device = torch.device(value)
+    except (RuntimeError, TypeError) as err:
+        raise ConfigError(field, value, allowed, "is not a device") from err
+    index_ok = (
+        device.type != "cuda" or device.index is None or (device.index < torch.cuda.device_count())
+    )
+    if device.type not in {a.split(":")[0] for a in available} or not index_ok:
+        raise ConfigError(field, value, allowed, "is not available")
+
+
+def _full_error() -> bool:
+    return os.environ.get("HYDRA_FULL_ERROR") == "1"
+
+
+def _exit(message: Any, status: int | None = None) -> NoReturn:
+    print(f"error: {' '.join(str(message).split())}", file=sys.stderr)
+    print(HINT, file=sys.stderr)
+    sys.exit(EXIT_BAD_INPUT if status is None else status)
+
+
+def _made_by_this_start() -> Path | None:
+    """The job's run dir if it holds nothing but what Hydra has just written into it (its
+    ``.hydra/`` and an empty log file): a dir this command made; None for one that was there
+    before (or outside a Hydra job)."""
     from hydra.core.hydra_config import HydraConfig
 
-    if not HydraConfig.initialized() or cfg.get("resume"):
-        return
+    if not HydraConfig.initialized():
+        return None
     hc = HydraConfig.get()
     run_dir = Path(hc.runtime.output_dir)
+    log_file = run_dir / f"{hc.job.name}.log"
+    hydra_files = {f"{hc.job.name}.log"} | ({hc.output_subdir} if hc.output_subdir else set())
     names = {p.name for p in run_dir.iterdir()} if run_dir.is_dir() else set()
-    if names <= _START_ONLY | {f"{hc.job.name}.log"}:
+    fresh = names <= hydra_files and (not log_file.is_file() or log_file.stat().st_size == 0)
+    return run_dir if fresh else None
+
+
+def _remove_if_empty(run_dir: Path) -> None:
+    from hydra.core.hydra_config import HydraConfig
+
+    names = {p.name for p in run_dir.iterdir()} if run_dir.is_dir() else set()
+    if names <= _START_ONLY | {f"{HydraConfig.get().job.name}.log"}:
         shutil.rmtree(run_dir, ignore_errors=True)
         parent, top = run_dir.parent.resolve(), Path.cwd().resolve()
         while parent != top and top in parent.parents and not any(parent.iterdir()):
             parent.rmdir()  # outputs/train/ made for this run alone
             parent = parent.parent
+
+
+def hydra_error(err: BaseException) -> str | None:
+    """One line for an error of Hydra's own that the user can fix (an unknown key, with the
+    closest one; an unknown group option, with the options; an override it cannot parse; any
+    other composition error), or None (not one)."""
+    from hydra.errors import (
+        ConfigCompositionException,
+        MissingConfigException,
+        OverrideParseException,
+        SearchPathException,
+    )
+    from omegaconf.errors import ConfigAttributeError, ConfigKeyError
+
+    if isinstance(err, MissingConfigException) and err.options and err.missing_cfg_file:
+        group, _, name = err.missing_cfg_file.rpartition("/")
+        return f"{group}={name} is not an option of {group}: allowed {', '.join(err.options)}"
+    cause = err.__cause__
+    unknown = isinstance(cause, ConfigKeyError | ConfigAttributeError) and (
+        "not in struct" in str(cause)
+    )
+    if isinstance(err, ConfigCompositionException) and unknown:
+        parent, key = cause.parent_node, str(cause.key)
+        full_key = str(cause.full_key) if cause.full_key else key
+        if isinstance(parent, DictConfig) and full_key.endswith(key):
+            prefix = full_key[: -len(key)]
+            keys = [str(k) for k in parent]
+            close = difflib.get_close_matches(key, keys, n=1)
+            hint = (f"did you mean {prefix}{close[0]}?" if close
+                    else f"{prefix.rstrip('.') or 'the config'} has {', '.join(keys)}")  # fmt: skip
+            return f"{full_key} is not a config key: {hint}"
+    if isinstance(err, OverrideParseException):
+        message, *_ = err.message.splitlines()
+        return f"cannot parse the override {err.override!r}: {message}"
+    if isinstance(err, ConfigCompositionException | SearchPathException):
+        return f"{err}: {cause}" if cause is not None else str(err)
+    return None
+
+
+def _one_line_hydra_errors() -> None:
+    """Hydra reports its own errors (composition, override parsing: raised before any task
+    function runs) in ``hydra._internal.utils.run_and_report``, as several lines with exit
+    status 1; it has no public hook for them. Wraps that function so that those errors print
+    one line and exit with ``EXIT_BAD_INPUT``; every other error (and all of them with
+    ``HYDRA_FULL_ERROR=1``) goes on to Hydra's report unchanged."""
+    from hydra._internal import utils as hydra_utils
+
+    report = hydra_utils.run_and_report
+    if getattr(report, "one_line", False):
+        return
+
+    @functools.wraps(report)
+    def run_and_report(func: Callable[[], Any]) -> Any:
+        def checked() -> Any:
+            try:
+                return func()
+            except Exception as err:
+                message = hydra_error(err)
+                if message is None or _full_error():
+                    raise
+                _exit(message)
+
+        return report(checked)
+
+    run_and_report.one_line = True  # type: ignore[attr-defined]
+    hydra_utils.run_and_report = run_and_report
+
+
+_register_resolvers()
+_one_line_hydra_errors()

@@ -46,8 +46,9 @@ hydra:
     template: |
       ${hydra.help.header}
       == Config groups (group=option) ==
-      ${uav_groups:agent,agent/loss,agent/target,env,trainer,logger}
+      ${uav_groups:config}
 
-      == Config (override any value: key=value) ==
-      $CONFIG
+      == Config (override any value: node.key=value; the tree as YAML: --cfg job) ==
+      ${uav_config:}
+
       ${hydra.help.footer}
