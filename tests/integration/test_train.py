@@ -14,6 +14,7 @@ from hydra import compose, initialize_config_dir
 from hydra.utils import instantiate
 
 from tests.conftest import CONF_DIR
+from uav_torchrl.components import make_agent
 from uav_torchrl.errors import TrainingDivergedError
 from uav_torchrl.training.checkpoint import CheckpointError
 from uav_torchrl.training.experiment import Experiment
@@ -46,7 +47,7 @@ def composed(*overrides):
 def test_every_config_option_composes_and_builds(overrides):
     cfg = composed(*overrides)
     env = instantiate(cfg.env, batch_size=[2], seed=0, device="cpu")
-    agent = instantiate(cfg.agent, env=env, device="cpu")
+    agent = make_agent(cfg.agent, env=env, device="cpu")
     td = env.rollout(3, agent.policy)
     assert td.batch_size == (2, 3)
 

@@ -30,9 +30,9 @@ def test_the_cloned_actor_acts_like_the_heuristic():
     torch.manual_seed(0)
     env = make_env(16, seed=0, n_sensors=4, horizon=40)
     cfg = composed("agent=cadrl_warm", "env.n_sensors=4", "env.horizon=40")
-    from hydra.utils import instantiate
+    from uav_torchrl.components import make_agent
 
-    fresh = instantiate(cfg.agent, env=env, device="cpu", warm_start=None)
+    fresh = make_agent(cfg.agent, env=env, device="cpu", warm_start=None)
     warm = HeuristicWarmStart({"speed": 10.0, "cruise": True, "schedule": "gain"}, episodes=64,
                               epochs=15)  # fmt: skip
     metrics = warm(fresh.actor, fresh.critic, env, gamma=0.99)
@@ -98,9 +98,9 @@ def test_the_warm_start_needs_the_uav_env():
 def test_the_planner_teacher_is_cloned_on_its_own_lookahead_stream():
     env = make_env(4, seed=0, n_sensors=4, horizon=30)
     cfg = composed("agent=cadrl_warm", "env.n_sensors=4", "env.horizon=30")
-    from hydra.utils import instantiate
+    from uav_torchrl.components import make_agent
 
-    agent = instantiate(cfg.agent, env=env, device="cpu", warm_start=None)
+    agent = make_agent(cfg.agent, env=env, device="cpu", warm_start=None)
     warm = HeuristicWarmStart({"speed": 10.0, "cruise": True, "schedule": "gain"},
                               planner={"horizon": 3, "samples": 2, "targets": 2,
                                        "speeds": [10.0]}, seed=5, episodes=4, epochs=1)  # fmt: skip

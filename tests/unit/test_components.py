@@ -52,8 +52,8 @@ def test_nested_targets_are_partial_the_agent_is_not() -> None:
     cfg = with_implied_partials(composed("agent=dqn").agent)
     assert "_partial_" not in cfg
     assert cfg.exploration._partial_ and cfg.target._partial_
-    cfg = with_implied_partials(OmegaConf.create({"_target_": "a", "x": {"_target_": "b",
-                                                                         "_partial_": False}}))  # fmt: skip
+    eager = {"_target_": "a", "x": {"_target_": "b", "_partial_": False}}
+    cfg = with_implied_partials(OmegaConf.create(eager))
     assert cfg.x._partial_ is False  # a node that says so is left alone
 
 
@@ -136,3 +136,75 @@ def test_a_gymnasium_id_of_a_user_module(tmp_path, monkeypatch) -> None:
 
 def _rule(actor, critic, gamma, lmbda):  # an update rule that does nothing
     return lambda batch: {}
+
+
+def test_a_node_inside_a_component_is_built_as_it_is() -> None:
+    cfg = OmegaConf.create({"_target_": "a", "critic": {"_target_": "b", "act": {
+        "_target_": "hydra.utils.get_class", "path": "torch.nn.ELU"}}})  # fmt: skip
+    marked = with_implied_partials(cfg)
+    assert marked.critic._partial_ and "_partial_" not in marked.critic.act
+
+
+def test_a_misspelt_key_of_a_component_is_one_named_error(env) -> None:
+    cfg = composed("~agent/critic", "+agent.critic={_target_:uav_torchrl.modules.make_critic,"
+                   "cels:[8]}").agent  # fmt: skip
+    with pytest.raises(ConfigError, match=r"^agent\.critic\._target_=.*\['cels'\]"):
+        make_agent(cfg, env=env, device="cpu")
+
+
+def test_a_missing_mandatory_value_names_its_full_key(env) -> None:
+    with pytest.raises(ConfigError, match=r"^agent\.init_from='\?\?\?' is missing"):
+        make_agent(composed("agent=tlcadrl").agent, env=env, device="cpu")
+
+
+def test_an_old_actor_key_beside_the_new_node_is_refused(env) -> None:
+    cfg = composed("+agent.actor.trunk_cells=[8]").agent
+    with pytest.raises(ConfigError, match=r"^agent\.actor\.trunk_cells=\[8\] is an old key"):
+        make_agent(cfg, env=env, device="cpu")
+
+
+def test_a_batch_norm_trunk_is_probed_in_eval_mode_without_drawing_random_numbers(env) -> None:
+    class NormTrunk(nn.Module):
+        def __init__(self, in_features: int) -> None:
+            super().__init__()
+            self.net = nn.Sequential(nn.Linear(in_features, 6), nn.BatchNorm1d(6), nn.Dropout(0.5))
+
+        def forward(self, x):
+            return self.net(x)
+
+    from uav_torchrl.modules.networks import feature_width
+
+    trunk = NormTrunk(5)
+    state = torch.get_rng_state()
+    assert feature_width(trunk, 5) == 6 and trunk.training
+    assert torch.equal(state, torch.get_rng_state())
+
+
+@pytest.mark.parametrize("agent", ["cadrl", "mlcadrl", "dqn", "ddpg", "pdqn"])
+def test_an_old_agent_config_upgrades_to_the_same_networks(env, agent) -> None:
+    from uav_torchrl.components import upgraded
+
+    extra = ["trainer.num_envs=75"] if agent == "mlcadrl" else []
+    new = OmegaConf.to_container(composed(f"agent={agent}", *extra).agent, resolve=True)
+    old = _as_before_components(new)
+    assert upgraded(old) == new  # the checkpoint's config reads as today's
+    assert upgraded(new) == new
+
+
+def _as_before_components(agent: dict) -> dict:
+    """An agent config as the project wrote it before its components were nodes."""
+    import copy
+
+    old = copy.deepcopy(agent)
+    if "trunk" in old.get("actor", {}):
+        trunk = old["actor"].pop("trunk")
+        old["actor"].pop("heads")
+        old["actor"]["trunk_cells"], old["actor"]["activation"] = (
+            trunk["cells"],
+            trunk["activation"],
+        )
+        old["critic"].pop("_target_"), old["critic"].pop("activation")
+    for key in ("exploration", "parameter_noise"):
+        if key in old:
+            old[key].pop("_target_")
+    return old

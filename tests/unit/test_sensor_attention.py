@@ -3,11 +3,11 @@ of the existing sensors only, the same for any order of them, and a bad option n
 
 import pytest
 import torch
-from hydra.utils import instantiate
 
 from tests.conftest import make_env
 from tests.integration.test_train import composed, run
 from uav_torchrl.envs import keys as K
+from uav_torchrl.components import make_agent
 from uav_torchrl.errors import ConfigError
 from uav_torchrl.modules import SensorAttention
 
@@ -38,7 +38,7 @@ def test_the_actor_with_the_encoder_acts_and_names_bad_options(tmp_path):
     env = make_env(2, n_sensors=4)
     cfg = composed("agent.actor.encoder=attention", "agent.actor.trunk.cells=[16]",
                    "agent.actor.scorer_cells=[8]")  # fmt: skip
-    agent = instantiate(cfg.agent, env=env, device="cpu")
+    agent = make_agent(cfg.agent, env=env, device="cpu")
     assert env.full_action_spec.is_in(env.rollout(3, agent.policy)[:, -1].select(*env.action_keys))
     with pytest.raises(ConfigError, match=r"agent\.actor\.encoder='transformer'"):
         run(tmp_path, "agent.actor.encoder=transformer")

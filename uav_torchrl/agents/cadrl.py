@@ -212,13 +212,18 @@ class CADRL(Agent):
     Args:
         env: the training env (its action and observation specs shape the networks).
         loss: builds the update rule from ``actor=`` and ``critic=`` (plus ``gamma``, ``lmbda``).
-        actor: keyword options of :func:`~uav_torchrl.modules.make_actor`, plus
+        actor: keyword options of :func:`~uav_torchrl.modules.make_actor` (``trunk``: the trunk
+            component, ``heads``: ``{"continuous", "categorical"}`` components, see
+            docs/extending.md; a config from before them gives ``trunk_cells``, ``activation``,
+            ``scale``, ``init_scale`` instead), plus
             ``schedule_head``: ``"linear"`` (the paper's: a linear layer on the trunk),
             ``"per_sensor"`` (adds a :class:`~uav_torchrl.modules.SensorScorer`, one MLP of
             ``scorer_cells`` shared by the sensors; UAV env, factorized discrete heads) or
             ``"auto"`` (``per_sensor`` where it applies, else ``linear``; the ``agent=cadrl``
             config's choice). Without the key: ``linear``.
-        critic: keyword options of :func:`~uav_torchrl.modules.make_critic`.
+        critic: the critic component, called with ``observation_dim`` (see
+            :func:`~uav_torchrl.modules.as_critic` for what it may return), or a dict of
+            :func:`~uav_torchrl.modules.make_critic`'s options (a config from before it).
         gamma, lmbda: GAE parameters (paper Table II: 0.99 and 0.95).
         tasks: domain randomisation (``agent=cadrl_dr``): task options of
             :meth:`~uav_torchrl.envs.TaskSampler.from_options`; every episode of the training
@@ -295,6 +300,12 @@ class CADRL(Agent):
                     device: str | torch.device) -> nn.Module:  # fmt: skip
         # no key: the paper's actor, as checkpoints from before the option was added were built
         head, cells = actor.pop("schedule_head", "linear"), actor.pop("scorer_cells", (64, 64))
+        for node, old_keys in (("trunk", ("trunk_cells", "activation")),
+                               ("heads", ("scale", "init_scale"))):  # fmt: skip
+            given = [k for k in old_keys if k in actor]
+            if node in actor and given:  # a config from before the components, and a node
+                raise ConfigError(given[0], actor[given[0]], f"the {node} node's own key "
+                                  f"(agent.actor.{node}...)", "is an old key")  # fmt: skip
         if "trunk" in actor:  # a component (agent.actor.trunk), or the default's options
             actor["trunk"] = partial(build, actor["trunk"], make_trunk, "trunk")
         given = dict(actor.pop("heads", None) or {})  # agent.actor.heads.<kind>: components

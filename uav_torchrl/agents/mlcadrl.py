@@ -46,8 +46,8 @@ class MLCADRL(Agent):
 
     Args:
         env: the training env, ``I K`` envs (``trainer.num_envs``), padded to the largest task.
-        actor, critic: CADRL's actor and critic options (the critic is the baseline of
-            ``baseline=critic``).
+        actor, critic: CADRL's actor options and critic component (the critic is the
+            baseline of ``baseline=critic``; see :class:`~uav_torchrl.agents.cadrl.CADRL`).
         tasks: the meta-training task distribution: ``n_min``, ``n_max`` (sensor counts,
             uniform), optional ``sample_rate_range`` and ``solar_prob_range``, ``seed`` (SPEC 1.6).
         test_tasks: held-out tasks: ``count``, ``seed`` (their own stream), and the same range

@@ -23,6 +23,7 @@ from uav_torchrl.agents.planner import MAX_PLANNER_SEED, TEACHER_SEED_OFFSET, Lo
 from uav_torchrl.envs import UAVDataCollectionEnv
 from uav_torchrl.envs import keys as K
 from uav_torchrl.errors import ConfigError, check_number, config_scope
+from uav_torchrl.modules.networks import ContinuousHead, PolicyNetwork
 from uav_torchrl.objectives.heads import head_log_probs, policy_heads
 
 # The heuristic's and the planner's options a warm start takes (the planner's base policy is
@@ -195,10 +196,19 @@ class HeuristicWarmStart:
         return loss, fit
 
     def _set_move_scale(self, actor: nn.Module) -> None:
-        scales = [p for n, p in actor.named_parameters() if n.endswith("log_scale")]
-        if not scales:
-            raise ValueError("agent.warm_start needs the actor's state-independent scale "
-                             "(agent.actor.scale=param)")  # fmt: skip
+        """Sets the log-std of the actor's continuous heads (a ``log_scale`` parameter of each,
+        as :class:`~uav_torchrl.modules.networks.GaussianParams` with ``scale=param`` has)."""
+        scales = [
+            getattr(net.outputs[h.name], "log_scale", None)
+            for net in actor.modules() if isinstance(net, PolicyNetwork)
+            for h in net.heads if isinstance(h, ContinuousHead)
+        ]  # fmt: skip
+        if not scales or not all(isinstance(p, nn.Parameter) for p in scales):
+            raise ValueError(
+                "agent.warm_start sets the move's std after cloning: it needs continuous heads "
+                "with a state-independent log-std parameter named log_scale "
+                "(agent.actor.heads.continuous.scale=param, the default)"
+            )
         with torch.no_grad():
             for p in scales:
                 p.fill_(math.log(self.move_scale))

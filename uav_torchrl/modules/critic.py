@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import torch
-from tensordict.nn import TensorDictModuleBase
+from tensordict.nn import TensorDictModule, TensorDictModuleBase
 from torch import nn
 from torchrl.modules import ValueOperator
 
@@ -32,21 +32,24 @@ def make_critic(
     return ValueNetwork(net, in_keys=["observation"], out_keys=[STATE_VALUE])
 
 
-def as_critic(module: nn.Module, device: torch.device | str | None = None) -> TensorDictModuleBase:
+def as_critic(module: nn.Module, device: torch.device | str | None = None) -> TensorDictModule:
     """What an ``agent.critic`` component returned, as the critic the losses use: a plain
     ``nn.Module`` ``observation [*B, D] -> [*B, 1]`` is wrapped in a ``ValueOperator``; a
-    ``TensorDictModule`` must read one key and write ``"state_value"`` (the critic's regression
-    calls its ``.module`` on that key's tensor). Moved to ``device``."""
+    ``TensorDictModule`` must read ``"observation"`` and write ``"state_value"`` (the critic's
+    regression, MLCADRL's baseline and the warm start call its ``.module`` on the observation
+    tensor). Moved to ``device``."""
     if not isinstance(module, nn.Module):
         raise ConfigError("critic._target_", type(module).__name__,
                           "a factory returning an nn.Module", "returned no module")  # fmt: skip
     if not isinstance(module, TensorDictModuleBase):
         module = ValueNetwork(module, in_keys=["observation"], out_keys=[STATE_VALUE])
-    elif len(module.in_keys) != 1 or list(module.out_keys) != [STATE_VALUE]:
+    elif not isinstance(module, TensorDictModule) or (
+        list(module.in_keys) != ["observation"] or list(module.out_keys) != [STATE_VALUE]
+    ):
         raise ConfigError(
             "critic._target_", type(module).__name__,
-            f"a TensorDictModule with one in_key and out_keys ['{STATE_VALUE}'], or a plain "
-            "nn.Module [*B, D] -> [*B, 1]",
+            f"a TensorDictModule with in_keys ['observation'] and out_keys ['{STATE_VALUE}'], "
+            "or a plain nn.Module [*B, D] -> [*B, 1]",
             f"returned a module with in_keys {module.in_keys} and out_keys {module.out_keys}",
         )  # fmt: skip
     return module.to(device) if device is not None else module

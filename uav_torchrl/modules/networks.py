@@ -78,17 +78,22 @@ def make_trunk(
 
 def feature_width(module: nn.Module, in_features: int) -> int:
     """The output width of a trunk: its ``out_features`` attribute, else that of a forward pass
-    of one zero row (a user's trunk need not say it)."""
+    of two zero rows in eval mode, outside the global RNG stream (a user's trunk need not say
+    its width; batch norm and dropout trunks are probed as they will be evaluated)."""
     width = getattr(module, "out_features", None)
     if isinstance(width, int):
         return width
     param = next(iter(module.parameters()), None)
-    probe = torch.zeros(1, in_features, device=None if param is None else param.device)
-    with torch.no_grad():
-        out = module(probe)
-    if not isinstance(out, Tensor) or out.ndim != 2 or out.shape[0] != 1:
+    probe = torch.zeros(2, in_features, device=None if param is None else param.device)
+    training = module.training
+    try:
+        with torch.no_grad(), torch.random.fork_rng(devices=[]):
+            out = module.eval()(probe)
+    finally:
+        module.train(training)
+    if not isinstance(out, Tensor) or out.ndim != 2 or out.shape[0] != 2:
         raise ValueError(
-            f"agent.actor.trunk must map [*B, {in_features}] to a tensor [*B, width]; on one row "
+            f"agent.actor.trunk must map [*B, {in_features}] to a tensor [*B, width]; on two rows "
             f"it returned {type(out).__name__}{tuple(getattr(out, 'shape', ()))}"
         )
     return int(out.shape[-1])
