@@ -6,8 +6,8 @@ import torch
 
 from tests.conftest import make_env
 from tests.integration.test_train import composed, run
-from uav_torchrl.envs import keys as K
 from uav_torchrl.components import make_agent
+from uav_torchrl.envs import keys as K
 from uav_torchrl.errors import ConfigError
 from uav_torchrl.modules import SensorAttention
 
