@@ -407,3 +407,29 @@ def test_a_curve_refuses_runs_whose_configs_differ_beyond_the_seed(tmp_path):
             (one / d.name).symlink_to(d)
     plots(["curves", "--run", f"trpo={one}", "--out", str(out)])  # seeds of one config: fine
     assert out.is_file()
+
+
+def test_a_checkpoint_from_before_the_components_resumes_with_its_agent_choice(tmp_path):
+    """A run whose config has the old actor and critic keys (agent.actor.trunk_cells,
+    agent.critic.cells without a _target_) resumes with agent=cadrl on the command line, as a
+    study launched again passes it, and to the same weights."""
+    from uav_torchrl.training.checkpoint import load_checkpoint, save_checkpoint
+    from uav_torchrl.training.resume import checkpoint_path, resumed_config
+
+    run(tmp_path, "trainer.total_frames=1000").run()
+    path = checkpoint_path(tmp_path / "run")
+    payload = torch.load(path, map_location="cpu", weights_only=True)
+    agent = payload["config"]["agent"]
+    trunk = agent["actor"].pop("trunk")
+    agent["actor"].pop("heads")
+    agent["actor"].update(trunk_cells=trunk["cells"], activation=trunk["activation"])
+    agent["critic"] = {"cells": agent["critic"]["cells"]}
+    save_checkpoint(path, payload)
+    assert load_checkpoint(path)["config"]["agent"]["actor"]["trunk"]["cells"] == [32, 32]
+    overrides = [f"resume={tmp_path / 'run'}", "agent=cadrl", "trainer.total_frames=2000"]
+    cfg, _ = resumed_config(composed(*SMALL, *overrides), overrides, ["agent", "trainer"])
+    experiment = Experiment(cfg, tmp_path / "unused")
+    weights = payload["agent"]["modules"]
+    assert all(torch.equal(v, weights[k]) for k, v in experiment.agent.state_dict().items())
+    experiment.run()
+    assert read_rows(tmp_path / "run" / "metrics.csv", 10**9)[-1]["frames"] == 2000

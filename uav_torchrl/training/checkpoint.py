@@ -12,6 +12,8 @@ from typing import Any
 import numpy as np
 import torch
 
+from uav_torchrl.components import upgraded
+
 FORMAT = "uav_torchrl-checkpoint-v1"
 REQUIRED = ("format", "iteration", "frames", "agent", "rng", "config")
 
@@ -76,7 +78,9 @@ def _compact(tree: Any) -> Any:
 
 
 def load_checkpoint(path: Path) -> dict[str, Any]:
-    """Loads and checks a checkpoint; raises :class:`CheckpointError` naming the problem."""
+    """Loads and checks a checkpoint; raises :class:`CheckpointError` naming the problem. Its
+    agent config reads as today's (:func:`uav_torchrl.components.upgraded`), so a run from
+    before the agents' components resumes, and compares with a composed config, as a new one."""
     if not path.is_file():
         raise CheckpointError(
             f"checkpoint {path} does not exist: give a train run's dir (it holds "
@@ -94,6 +98,9 @@ def load_checkpoint(path: Path) -> dict[str, Any]:
     missing = [k for k in REQUIRED if k not in payload]
     if missing:
         raise CheckpointError(f"checkpoint {path} lacks {missing}")
+    config = payload.get("config")
+    if isinstance(config, dict) and isinstance(config.get("agent"), dict):
+        config["agent"] = upgraded(config["agent"])  # written before the agents' components
     return payload
 
 
