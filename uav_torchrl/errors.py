@@ -19,6 +19,11 @@ EXIT_DIVERGED = 3  # training turned non-finite; the last good checkpoint is kep
 EXIT_SIGNAL_BASE = 128  # + the signal number (130 SIGINT, 143 SIGTERM): stopped, resumable
 
 
+# Sections of the entry points' configs that an error raised deep inside may name by their full
+# path (an agent naming the trainer's num_envs): ConfigError.within does not prefix them.
+TOP_LEVEL = ("trainer", "env", "logger", "eval", "meta_test", "task_change")
+
+
 class ConfigError(ValueError):
     """A config value out of range or of the wrong type.
 
@@ -34,8 +39,12 @@ class ConfigError(ValueError):
         super().__init__(f"{field}={value!r} {problem}: allowed {allowed}")
 
     def within(self, prefix: str) -> ConfigError:
-        """The same error with the field's config path prefixed (``loss.max_kl``)."""
-        err = ConfigError(f"{prefix}.{self.field}", self.value, self.allowed, self.problem)
+        """The same error with the field's config path prefixed (``loss.max_kl``); a field that
+        already names a top-level section (``trainer.num_envs``, raised by an agent about the
+        trainer it runs in) is left as it is."""
+        absolute = self.field.split(".", 1)[0] in TOP_LEVEL and "." in self.field
+        field = self.field if absolute else f"{prefix}.{self.field}"
+        err = ConfigError(field, self.value, self.allowed, self.problem)
         err.__cause__ = self.__cause__
         return err
 

@@ -208,3 +208,9 @@ def _as_before_components(agent: dict) -> dict:
         if key in old:
             old[key].pop("_target_")
     return old
+
+
+def test_an_agent_error_about_the_trainer_names_the_trainer_key(env) -> None:
+    cfg = composed("agent=mlcadrl").agent  # 75 envs wanted, 4 given
+    with pytest.raises(ConfigError, match=r"^trainer\.num_envs=4 "):
+        make_agent(cfg, env=env, device="cpu")
