@@ -100,9 +100,8 @@ def resumed_config(
     merged = OmegaConf.create(saved)
     chosen = dict(groups) if isinstance(groups, Mapping) else {}
     was_chosen: dict[str, Any] = checkpoint.get("choices") or {}
-    choices, keys = [], []  # conflicts: group choices; keys (overridden ones first)
-    touched = _touched(overrides, set(groups))
-    for name, key in sorted(touched, key=lambda t: t[0] in groups):  # keys, then groups
+    choices, keys = [], []  # conflicts: group choices; keys (overridden keys before groups')
+    for name, key in sorted(_touched(overrides, set(groups)), key=lambda t: t[0] in groups):
         differ = []
         leaves = set(_leaves(_get(current, key), key)) | set(_leaves(_get(saved, key), key))
         for leaf in sorted(leaves):
@@ -113,8 +112,8 @@ def resumed_config(
                     OmegaConf.update(merged, leaf, now, force_add=True)
             elif now != then:
                 differ.append(f"{leaf}={_shown(now)} (the run was trained with {_shown(then)})")
-        if differ and name in was_chosen and was_chosen[name] != chosen.get(name, _MISSING):
-            choices.append((f"{name}={was_chosen[name]}", f"{name}={chosen.get(name)}"))
+        if differ and name in was_chosen and name in chosen and was_chosen[name] != chosen[name]:
+            choices.append((f"{name}={was_chosen[name]}", f"{name}={chosen[name]}"))
         keys += differ
     if choices or keys:
         raise CheckpointError(
