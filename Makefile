@@ -7,9 +7,9 @@ TEST_WORKERS ?= auto  # pytest-xdist processes for make test (auto: one per core
 
 .PHONY: install test test-slow lint format bench bench-meta train baselines figures clean
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml Makefile
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --quiet --disable-pip-version-check -e '.[dev]'
+	$(PY) -m pip install --quiet --disable-pip-version-check -e '.[dev,ray]'
 	touch $(STAMP)
 
 install: $(STAMP)  ## .venv with the pinned stack and the package (editable)

@@ -157,6 +157,21 @@ def test_a_submitit_local_multirun_gives_jobs_the_report_aggregates(tmp_path):
     assert rows[0].split(" | ")[1] == "2"  # one label, its two seeds
 
 
+def test_a_ray_multirun_gives_jobs_the_report_aggregates(tmp_path):
+    """hydra/launcher=ray (the ray extra: hydra-ray-launcher on a local Ray instance) runs a
+    two-job study whose jobs the report aggregates, as the joblib and submitit ones."""
+    out = train(tmp_path, "-m", "hydra/launcher=ray", "trainer=smoke", *TINY, "logger=csv",
+                "seed=0,1", "hydra.sweep.dir=study", "+hydra.launcher.ray.init.num_cpus=2",
+                "+hydra.launcher.ray.init.include_dashboard=false")  # fmt: skip
+    assert out.returncode == 0, out.stderr[-3000:]
+    found = jobs(tmp_path / "study")
+    assert len(found) == 2 and all((job / "eval.json").is_file() for job in found)
+    assert "Started a local Ray instance" in out.stderr
+    report([str(tmp_path / "study"), "--out", str(tmp_path / "rep")])
+    rows = (tmp_path / "rep" / "report.md").read_text().splitlines()[2:]
+    assert rows[0].split(" | ")[1] == "2"  # one label, its two seeds
+
+
 def test_the_optuna_sweeper_minimises_the_cost_the_runs_return(tmp_path):
     out = train(tmp_path, "-m", "experiment=optuna_cadrl", "budget=smoke", *TINY,
                 "hydra.sweeper.n_trials=2", "logger=none", "compare_baselines=false",
