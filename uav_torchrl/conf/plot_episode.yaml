@@ -37,8 +37,9 @@ hydra:
     template: |
       ${hydra.help.header}
       == Config groups (group=option) ==
-      ${uav_groups:env,policy}
+      ${uav_groups:plot_episode}
 
-      == Config (override any value: key=value) ==
-      $CONFIG
+      == Config (override any value: node.key=value; the tree as YAML: --cfg job) ==
+      ${uav_config:}
+
       ${hydra.help.footer}
