@@ -45,12 +45,16 @@ baselines: install  ## evaluate the heuristic policies on the default task
 # outputs/experiments/<study>/<BUDGET>/report; launched again, it keeps the finished jobs.
 BUDGET ?= reduced
 EXP := outputs/experiments
+# At BUDGET=reduced the off-policy agents' 25k frames measure agents that have barely started
+# (docs/experiments.md): Figs. 4-5 then sweep CADRL alone (beside the heuristics and the planner
+# on the same episodes), and Fig. 3 shows every agent's curve at the frames it reaches.
+SWEEP_AGENTS_reduced := agent=cadrl
 figures: install  ## every paper study at BUDGET=reduced and its figures (docs/experiments.md)
 	$(PY) -m uav_torchrl.train -m experiment=fig3_convergence budget=$(BUDGET)
 	$(PY) -m uav_torchrl.report $(EXP)/fig3_convergence/$(BUDGET)
-	$(PY) -m uav_torchrl.train -m experiment=fig4_sensors budget=$(BUDGET)
+	$(PY) -m uav_torchrl.train -m experiment=fig4_sensors budget=$(BUDGET) $(SWEEP_AGENTS_$(BUDGET))
 	$(PY) -m uav_torchrl.report $(EXP)/fig4_sensors/$(BUDGET) --x env.n_sensors
-	$(PY) -m uav_torchrl.train -m experiment=fig5_sample_rate budget=$(BUDGET)
+	$(PY) -m uav_torchrl.train -m experiment=fig5_sample_rate budget=$(BUDGET) $(SWEEP_AGENTS_$(BUDGET))
 	$(PY) -m uav_torchrl.report $(EXP)/fig5_sample_rate/$(BUDGET) --x env.sample_rate
 	$(PY) -m uav_torchrl.train -m experiment=fig6_tasks budget=$(BUDGET)
 	$(PY) -m uav_torchrl.report $(EXP)/fig6_tasks/$(BUDGET) --x agent.tasks_per_iteration
