@@ -9,11 +9,15 @@ arguments. ``resume=RUN_DIR`` continues the run kept in that dir from ``checkpoi
 from __future__ import annotations
 
 import functools
+import importlib.util
 import json
 import math
 import multiprocessing
+import re
 import signal
+import sys
 import time
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -23,7 +27,7 @@ from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 from tensordict import TensorDict, TensorDictBase
 from torch import Tensor
-from torchrl.collectors import Collector, MultiSyncCollector
+from torchrl.collectors import BaseCollector, Collector, MultiSyncCollector
 from torchrl.envs import EnvBase, RewardSum, TransformedEnv
 from tqdm import tqdm
 
@@ -37,6 +41,7 @@ from uav_torchrl.errors import (
     check_choice,
     check_number,
     config_scope,
+    user_error,
 )
 from uav_torchrl.training.checkpoint import (
     CheckpointError,
@@ -53,9 +58,11 @@ from uav_torchrl.training.resume import ABSENT, RESUMABLE, checkpoint_path
 EPISODE_REWARD = "episode_reward"
 # Diagnostics that are NaN by definition in some batches (a constant critic target).
 MAY_BE_NAN = {"loss/explained_variance"}
-# trainer.collector: one in-process collector, or TorchRL's multi-process synchronous one
-COLLECTORS = ("single", "multi_sync")
+# trainer.collector: one in-process collector, TorchRL's multi-process synchronous one, or its
+# RayCollector (Ray actors on this machine or a cluster)
+COLLECTORS = ("single", "multi_sync", "ray")
 WORKER_SEED_STRIDE = 1_000_003  # worker w's envs are seeded seed + (w + 1) * this
+RAY_WORKER_FAILED = "trainer.collector=ray: worker {} failed"  # + ": <its error type>: <message>"
 
 
 def collection_env(env_cfg: DictConfig, num_envs: int, seed: int, device: str) -> EnvBase:
@@ -69,6 +76,101 @@ def collection_env(env_cfg: DictConfig, num_envs: int, seed: int, device: str) -
 def with_episode_return(env: EnvBase) -> EnvBase:
     """``env`` with the running episode return (``episode_reward``) that the metrics read."""
     return TransformedEnv(env, RewardSum(in_keys=[K.REWARD], out_keys=[EPISODE_REWARD]))
+
+
+class RayWorker(Collector):
+    """One Ray actor of ``trainer.collector=ray``: TorchRL's ``Collector`` whose process seeds
+    torch with ``seed`` (its envs' seed, as the single collector's process is seeded with the
+    run's) and whose errors carry one line naming the worker (:func:`ray_worker_errors`)."""
+
+    def __init__(self, *args: Any, seed: int, worker_idx: int = 0, **kwargs: Any) -> None:
+        self._failed = RAY_WORKER_FAILED.format(worker_idx)
+        torch.manual_seed(seed)
+        with self._own_errors():
+            super().__init__(*args, worker_idx=worker_idx, **kwargs)
+
+    def __bool__(self) -> bool:
+        # Ray's error path tests `if actor`: a collector's __len__ raises there (it has no
+        # total_frames), which kills the actor and hides the error behind Ray's own
+        return True
+
+    def next(self) -> TensorDictBase:
+        with self._own_errors():
+            return super().next()
+
+    @contextmanager
+    def _own_errors(self) -> Iterator[None]:
+        """A ``ValueError`` for an error the user can fix (:func:`user_error`, Hydra's wrapper
+        taken off), else a ``RuntimeError``; one line naming the worker and the error."""
+        try:
+            yield
+        except Exception as err:
+            own = user_error(err)
+            message = " ".join(str(own or err).split())
+            kind = RuntimeError if own is None else ValueError
+            raise kind(f"{self._failed}: {type(own or err).__name__}: {message}") from err
+
+
+def ray_collector(factories: list[Callable[[], EnvBase]], policy: torch.nn.Module, *,
+                  seeds: list[int], address: str, cpus_per_worker: float,
+                  frames_per_batch: int, total_frames: int, device: str,
+                  **collector_kwargs: Any) -> BaseCollector:  # fmt: skip
+    """TorchRL's ``RayCollector``: one :class:`RayWorker` actor (``cpus_per_worker`` CPUs) per
+    env factory, its process seeded with ``seeds[w]``, each collecting ``frames_per_batch /
+    workers`` frames of a batch, stacked ``[workers, envs, T]``. ``address="local"`` starts a
+    Ray instance on this machine, shut down with the collector; another address (``host:port``,
+    ``auto``) joins that cluster. The weight sync (a gloo group, seconds to set up) is set up
+    here, so the workers hold ``policy``'s weights and buffers when this returns; a failed
+    worker's error is raised as one line."""
+    import ray
+    from torchrl.collectors.distributed import RayCollector
+
+    joined = ray.is_initialized()
+    init = {"address": address, "include_dashboard": False,  # "local": a new instance, always
+            "num_cpus": len(factories) * cpus_per_worker if address == "local" else None,
+            "log_to_driver": False, "logging_level": "warning"}  # fmt: skip
+    with ray_worker_errors():
+        try:
+            collector = RayCollector(
+                factories, policy, frames_per_batch=frames_per_batch, total_frames=total_frames,
+                device=device, sync=True, collector_class=RayWorker, ray_init_config=init,
+                collector_kwargs=[{**collector_kwargs, "seed": s} for s in seeds],
+                remote_configs={"num_cpus": cpus_per_worker},
+            )  # fmt: skip
+        except BaseException:
+            if not joined:  # the half-built collector's traceback holds its Ray instance
+                ray.shutdown()
+            raise
+        try:
+            collector.update_policy_weights_()
+        except BaseException:
+            collector.shutdown()
+            raise
+    return collector
+
+
+@contextmanager
+def ray_worker_errors(stopping: Callable[[], bool] = lambda: False) -> Iterator[None]:
+    """Raises the error of a failed Ray worker as one line that names the worker and its own
+    error (``trainer.collector=ray: worker 1 failed: ConfigError: ...``), in place of Ray's dump
+    of both processes' tracebacks: a ``ValueError`` where the worker's error is one the user can
+    fix (the entry points print it and exit 2), else a ``RuntimeError``. Other errors pass. A Ray
+    error while ``stopping()`` ends the block quietly: the stop signal reached the workers too
+    (Slurm's SIGTERM goes to all of a job's processes; a terminal's Ctrl-C to its group)."""
+    try:
+        yield
+    except Exception as err:
+        ray = sys.modules.get("ray")
+        if ray is None or not isinstance(err, ray.exceptions.RayError):
+            raise
+        if stopping():
+            return
+        text = re.sub(r"\x1b\[[0-9;]*m", "", str(err))  # Ray colours the actor's name
+        failed = re.escape(RAY_WORKER_FAILED).replace(r"\{\}", r"\d+")
+        found = re.search(rf"(ValueError|RuntimeError): ({failed}: .*)", text)
+        if found is None:  # a worker that died (killed, out of memory): Ray's first line
+            raise RuntimeError(f"trainer.collector=ray: {text.strip().splitlines()[0]}") from None
+        raise (ValueError if found[1] == "ValueError" else RuntimeError)(found[2]) from None
 
 
 def fresh_networks(agent_cfg: DictConfig, checkpoint: dict | None) -> dict[str, Any]:
@@ -133,14 +235,18 @@ class Experiment:
             self.frames = self.agent.pretraining_frames
         self.run_dir.mkdir(parents=True, exist_ok=True)
         self._make_collector()
-        self._make_logger(checkpoint)
-        self._start_iteration = 0  # the iteration count when the envs last started afresh
-        self._good_iteration = checkpoint["iteration"] if checkpoint else None  # last checkpoint
-        if checkpoint is not None:  # last: building the collector may draw random numbers
-            set_rng_state(checkpoint["rng"])
-            if "env_rng" in checkpoint and isinstance(self.env, UAVDataCollectionEnv):
-                self.env.set_rng_state(checkpoint["env_rng"])
-            self._restore_episodes(checkpoint)
+        try:
+            self._make_logger(checkpoint)
+            self._start_iteration = 0  # the iteration count when the envs last started afresh
+            self._good_iteration = checkpoint["iteration"] if checkpoint else None
+            if checkpoint is not None:  # last: building the collector may draw random numbers
+                set_rng_state(checkpoint["rng"])
+                if "env_rng" in checkpoint and isinstance(self.env, UAVDataCollectionEnv):
+                    self.env.set_rng_state(checkpoint["env_rng"])
+                self._restore_episodes(checkpoint)
+        except BaseException:
+            self.collector.shutdown()  # a failed start leaves no workers (processes, Ray actors)
+            raise
 
     def _validate(self) -> dict[str, Any] | None:
         t = self.cfg.trainer
@@ -164,6 +270,8 @@ class Experiment:
             if t.get("stagger", False):
                 raise ConfigError("trainer.stagger", True, f"false with trainer.collector="
                                   f"{t.collector} (its workers reset their envs)")  # fmt: skip
+        if t.get("collector") == "ray":
+            self._validate_ray()
         if not self.cfg.get("resume"):
             return None
         checkpoint = load_checkpoint(self.ckpt_path)
@@ -173,6 +281,22 @@ class Experiment:
                 f"{self.ckpt_path} was trained with another config: {'; '.join(diff)}"
             )
         return checkpoint
+
+    def _validate_ray(self) -> None:
+        if importlib.util.find_spec("ray") is None:
+            raise ConfigError("trainer.collector", "ray", "single or multi_sync (or install "
+                              "the ray extra: pip install '.[ray]')",
+                              "needs the ray package")  # fmt: skip
+        if str(self.cfg.device) != "cpu":
+            raise ConfigError("device", self.cfg.device, "cpu with trainer.collector=ray (Ray "
+                              "gives its workers CPUs only)")  # fmt: skip
+        options = self.cfg.trainer.get("ray") or {}
+        address = options.get("address")
+        if not isinstance(address, str) or not address:
+            raise ConfigError("trainer.ray.address", address, "local or a running Ray "
+                              "cluster's address (host:port, auto)")  # fmt: skip
+        check_number("trainer.ray.cpus_per_worker", options.get("cpus_per_worker"), 0,
+                     low_open=True)  # fmt: skip
 
     def _make_envs(self) -> None:
         cfg, t = self.cfg, self.cfg.trainer
@@ -218,7 +342,10 @@ class Experiment:
         ``trainer.workers`` processes, each stepping ``num_envs / workers`` envs seeded apart;
         a batch is their steps concatenated (the same ``[num_envs, T]`` layout), and the
         policy's weights and buffers (exploration noise included) are sent to the workers after
-        every update. A resumed multi-process run starts its envs' episodes afresh."""
+        every update. ``ray``: the same with ``trainer.workers`` Ray actors
+        (:func:`ray_collector`, ``trainer.ray``), whose stacked batches :meth:`_batches` lays
+        out as ``[num_envs, T]``. A resumed multi-process run starts its envs' episodes
+        afresh."""
         t = self.cfg.trainer
         batches = max(-(-(t.total_frames - self.frames) // t.frames_per_batch), 1)
         per_iteration = self.agent.batches_per_iteration  # whole iterations after a warm start
@@ -230,13 +357,16 @@ class Experiment:
         if not self.multi_process:
             self.collector = Collector(with_episode_return(self.env), self.agent.policy, **common)
             return
+        seeds = [self.cfg.seed + (w + 1) * WORKER_SEED_STRIDE for w in range(t.workers)]
+        factories = [functools.partial(collection_env, self.cfg.env, t.num_envs // t.workers,
+                                       s, self.cfg.device) for s in seeds]  # fmt: skip
+        if t.collector == "ray":
+            self.collector = ray_collector(factories, self.agent.policy, seeds=seeds,
+                                           **t.ray, **common)  # fmt: skip
+            return
         if multiprocessing.get_start_method(allow_none=True) not in ("fork", "spawn", "forkserver"):
             # a joblib (loky) job's own start method cannot start TorchRL's worker processes
             multiprocessing.set_start_method("spawn", force=True)
-        per_worker = t.num_envs // t.workers
-        factories = [functools.partial(collection_env, self.cfg.env, per_worker,
-                                       self.cfg.seed + (w + 1) * WORKER_SEED_STRIDE,
-                                       self.cfg.device) for w in range(t.workers)]  # fmt: skip
         self.collector = MultiSyncCollector(factories, self.agent.policy, cat_results=0, **common)
 
     def _make_logger(self, checkpoint: dict[str, Any] | None) -> None:
@@ -304,8 +434,8 @@ class Experiment:
         self._time["since"] = time.perf_counter()
         start = time.perf_counter()
         try:
-            with self._stop_signals():
-                for batch in self.collector if self.frames < t.total_frames else ():
+            with self._stop_signals(), ray_worker_errors(lambda: self.stopped_by is not None):
+                for batch in self._batches() if self.frames < t.total_frames else ():
                     self._time["collect"] += time.perf_counter() - self._time.pop("since")
                     done = self._consume(batch, start, bar)
                     if done and (self.stopped_by is not None or self.frames >= t.total_frames):
@@ -319,6 +449,12 @@ class Experiment:
             bar.close()
             self.collector.shutdown()
             self.logger.close()
+
+    def _batches(self) -> Iterator[TensorDictBase]:
+        """The collector's batches as ``[num_envs, T]``, the single collector's layout
+        (``RayCollector`` stacks its workers' as ``[workers, envs, T]``)."""
+        for batch in self.collector:
+            yield batch.reshape(-1, batch.shape[-1]) if batch.ndim > 2 else batch
 
     def _consume(self, batch: TensorDictBase, start: float, bar: tqdm) -> bool:
         """Gives a collected batch to the agent; when that completes an iteration: check →

@@ -5,8 +5,11 @@ frames_per_batch: 2000
 num_envs: 100                # envs collecting in parallel: a batch is 20 slots of each (5x fewer steps than 20 envs)
 stagger: true                # spreads episodes over the horizon when a batch holds part of each
 compile_policy: true         # torch.compile the collector's policy (about 15 s once; 2.4x faster steps)
-collector: single            # single (one process) | multi_sync (TorchRL's MultiSyncCollector: trainer.workers processes step the envs)
-workers: 2                   # processes of a multi-process collector (a divisor of num_envs)
+collector: single            # single (one process) | multi_sync (TorchRL's MultiSyncCollector: trainer.workers processes step the envs) | ray (TorchRL's RayCollector: trainer.workers Ray actors; pip install '.[ray]')
+workers: 2                   # processes (Ray actors) of a multi-process collector (a divisor of num_envs)
+ray:                         # trainer.collector=ray only
+  address: local             # local (a new Ray instance on this machine for the run) | a running cluster's address (host:port, or auto: RAY_ADDRESS or the latest one started here)
+  cpus_per_worker: 1         # CPUs Ray reserves for each worker (also its torch threads unless OMP_NUM_THREADS is set)
 eval_interval: 50
 eval_episodes: 100
 checkpoint_interval: 50
