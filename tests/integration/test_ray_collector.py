@@ -24,12 +24,8 @@ from tqdm import tqdm
 from tests.conftest import CONF_DIR
 from uav_torchrl.components import make_agent
 from uav_torchrl.errors import ConfigError
-from uav_torchrl.training.experiment import (
-    WORKER_SEED_STRIDE,
-    Experiment,
-    collection_env,
-    ray_collector,
-)
+from uav_torchrl.training.collectors import ray_collector
+from uav_torchrl.training.experiment import WORKER_SEED_STRIDE, Experiment, collection_env
 
 ray = pytest.importorskip("ray")
 

@@ -23,6 +23,7 @@ RESUMABLE = (
     "resume",
     "existing",
     "device",
+    "trainer.ray",  # where the Ray workers run (a local instance or a cluster), like device
     "compare_baselines",
     "compare_planner",
     "logger",

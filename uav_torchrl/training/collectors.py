@@ -1,0 +1,116 @@
+"""``trainer.collector=ray``: TorchRL's ``RayCollector`` over Ray actors, each a TorchRL
+``Collector`` of its share of the envs (:func:`ray_collector`), and the one-line errors of a
+worker that failed (:func:`ray_worker_errors`). :class:`~uav_torchrl.training.experiment.Experiment`
+builds it like the ``multi_sync`` collector, from the same per-worker env factories and seeds."""
+
+from __future__ import annotations
+
+import re
+import sys
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from typing import Any
+
+import torch
+from tensordict import TensorDictBase
+from torchrl.collectors import BaseCollector, Collector
+from torchrl.envs import EnvBase
+
+from uav_torchrl.errors import user_error
+
+RAY_WORKER_FAILED = "trainer.collector=ray: worker {} failed"  # + ": <its error type>: <message>"
+
+
+class RayWorker(Collector):
+    """One Ray actor of ``trainer.collector=ray``: TorchRL's ``Collector`` whose process seeds
+    torch with ``seed`` (its envs' seed, as the single collector's process is seeded with the
+    run's) and whose errors carry one line naming the worker (:func:`ray_worker_errors`)."""
+
+    def __init__(self, *args: Any, seed: int, worker_idx: int = 0, **kwargs: Any) -> None:
+        self._failed = RAY_WORKER_FAILED.format(worker_idx)
+        torch.manual_seed(seed)
+        with self._own_errors():
+            super().__init__(*args, worker_idx=worker_idx, **kwargs)
+
+    def __bool__(self) -> bool:
+        # Ray's error path tests `if actor`: a collector's __len__ raises there (it has no
+        # total_frames), which kills the actor and hides the error behind Ray's own
+        return True
+
+    def next(self) -> TensorDictBase:
+        with self._own_errors():
+            return super().next()
+
+    @contextmanager
+    def _own_errors(self) -> Iterator[None]:
+        """A ``ValueError`` for an error the user can fix (:func:`user_error`, Hydra's wrapper
+        taken off), else a ``RuntimeError``; one line naming the worker and the error."""
+        try:
+            yield
+        except Exception as err:
+            own = user_error(err)
+            message = " ".join(str(own or err).split())
+            kind = RuntimeError if own is None else ValueError
+            raise kind(f"{self._failed}: {type(own or err).__name__}: {message}") from err
+
+
+def ray_collector(factories: list[Callable[[], EnvBase]], policy: torch.nn.Module, *,
+                  seeds: list[int], address: str, cpus_per_worker: float,
+                  frames_per_batch: int, total_frames: int, device: str,
+                  **collector_kwargs: Any) -> BaseCollector:  # fmt: skip
+    """TorchRL's ``RayCollector``: one :class:`RayWorker` actor (``cpus_per_worker`` CPUs) per
+    env factory, its process seeded with ``seeds[w]``, each collecting ``frames_per_batch /
+    workers`` frames of a batch, stacked ``[workers, envs, T]``. ``address="local"`` starts a
+    Ray instance on this machine, shut down with the collector; another address (``host:port``,
+    ``auto``) joins that cluster. The weight sync (a gloo group, seconds to set up) is set up
+    here, so the workers hold ``policy``'s weights and buffers when this returns; a failed
+    worker's error is raised as one line."""
+    import ray
+    from torchrl.collectors.distributed import RayCollector
+
+    joined = ray.is_initialized()
+    init = {"address": address, "include_dashboard": False,  # "local": a new instance, always
+            "num_cpus": len(factories) * cpus_per_worker if address == "local" else None,
+            "log_to_driver": False, "logging_level": "warning"}  # fmt: skip
+    with ray_worker_errors():
+        try:
+            collector = RayCollector(
+                factories, policy, frames_per_batch=frames_per_batch, total_frames=total_frames,
+                device=device, sync=True, collector_class=RayWorker, ray_init_config=init,
+                collector_kwargs=[{**collector_kwargs, "seed": s} for s in seeds],
+                remote_configs={"num_cpus": cpus_per_worker},
+            )  # fmt: skip
+        except BaseException:
+            if not joined:  # the half-built collector's traceback holds its Ray instance
+                ray.shutdown()
+            raise
+        try:
+            collector.update_policy_weights_()
+        except BaseException:
+            collector.shutdown()
+            raise
+    return collector
+
+
+@contextmanager
+def ray_worker_errors(stopping: Callable[[], bool] = lambda: False) -> Iterator[None]:
+    """Raises the error of a failed Ray worker as one line that names the worker and its own
+    error (``trainer.collector=ray: worker 1 failed: ConfigError: ...``), in place of Ray's dump
+    of both processes' tracebacks: a ``ValueError`` where the worker's error is one the user can
+    fix (the entry points print it and exit 2), else a ``RuntimeError``. Other errors pass. A Ray
+    error while ``stopping()`` ends the block quietly: the stop signal reached the workers too
+    (Slurm's SIGTERM goes to all of a job's processes; a terminal's Ctrl-C to its group)."""
+    try:
+        yield
+    except Exception as err:
+        ray = sys.modules.get("ray")
+        if ray is None or not isinstance(err, ray.exceptions.RayError):
+            raise
+        if stopping():
+            return
+        text = re.sub(r"\x1b\[[0-9;]*m", "", str(err))  # Ray colours the actor's name
+        failed = re.escape(RAY_WORKER_FAILED).replace(r"\{\}", r"\d+")
+        found = re.search(rf"(ValueError|RuntimeError): ({failed}: .*)", text)
+        if found is None:  # a worker that died (killed, out of memory): Ray's first line
+            raise RuntimeError(f"trainer.collector=ray: {text.strip().splitlines()[0]}") from None
+        raise (ValueError if found[1] == "ValueError" else RuntimeError)(found[2]) from None
