@@ -36,6 +36,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any, NoReturn
 
+from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 
 from uav_torchrl.errors import (
@@ -229,6 +230,7 @@ def entry_point(main: Callable[[DictConfig], Any]) -> Callable[[DictConfig], Any
         except Exception as err:
             found = user_error(err)
             if found is None or _full_error():
+                err.uav_from_task = True  # a bug inside the run: Hydra's traceback, exit 1
                 raise
             if made is not None:
                 _remove_if_empty(made)
@@ -278,16 +280,37 @@ def _exit(message: Any, status: int | None = None) -> NoReturn:
     sys.exit(EXIT_BAD_INPUT if status is None else status)
 
 
+class RunDirRecorder(Callback):
+    """A Hydra callback (``hydra.callbacks.run_dirs``) that records, before Hydra makes a
+    single run's dir, which of that dir and its parents exist: a failed start removes only what
+    this command made (:func:`_remove_if_empty`)."""
+
+    def on_run_start(self, config: DictConfig, **kwargs: Any) -> None:
+        global _EXISTED
+        try:
+            run_dir = Path(str(OmegaConf.select(config, "hydra.run.dir"))).absolute()
+        except Exception:  # an interpolation only a job can resolve: nothing is removed
+            _EXISTED = None
+            return
+        _EXISTED = {p for p in (run_dir, *run_dir.parents) if p.exists()}
+
+
+_EXISTED: set[Path] | None = None  # what existed before this single run's dir was made
+
+
 def _made_by_this_start() -> Path | None:
-    """The job's run dir if it holds nothing but what Hydra has just written into it (its
-    ``.hydra/`` and an empty log file): a dir this command made; None for one that was there
-    before (or outside a Hydra job)."""
+    """The job's run dir if this command made it and it holds nothing but what Hydra has just
+    written into it (its ``.hydra/`` and an empty log file); None for a dir that was there
+    before, one that already holds files, or outside a Hydra job."""
     from hydra.core.hydra_config import HydraConfig
+    from hydra.types import RunMode
 
     if not HydraConfig.initialized():
         return None
     hc = HydraConfig.get()
-    run_dir = Path(hc.runtime.output_dir)
+    run_dir = Path(hc.runtime.output_dir).absolute()
+    if hc.mode != RunMode.MULTIRUN and (_EXISTED is None or run_dir in _EXISTED):
+        return None  # unknown, or there before this command
     log_file = run_dir / f"{hc.job.name}.log"
     hydra_files = {f"{hc.job.name}.log"} | ({hc.output_subdir} if hc.output_subdir else set())
     names = {p.name for p in run_dir.iterdir()} if run_dir.is_dir() else set()
@@ -296,15 +319,26 @@ def _made_by_this_start() -> Path | None:
 
 
 def _remove_if_empty(run_dir: Path) -> None:
+    """Removes ``run_dir`` (made by this failed start) if it holds only start-up files, and,
+    for a single run, its parents that this command made and left empty; never the working
+    dir or one of its parents."""
     from hydra.core.hydra_config import HydraConfig
+    from hydra.types import RunMode
 
+    hc = HydraConfig.get()
+    cwd = Path.cwd().resolve()
+    if run_dir.resolve() == cwd or run_dir.resolve() in cwd.parents:
+        return
     names = {p.name for p in run_dir.iterdir()} if run_dir.is_dir() else set()
-    if names <= _START_ONLY | {f"{HydraConfig.get().job.name}.log"}:
-        shutil.rmtree(run_dir, ignore_errors=True)
-        parent, top = run_dir.parent.resolve(), Path.cwd().resolve()
-        while parent != top and top in parent.parents and not any(parent.iterdir()):
-            parent.rmdir()  # outputs/train/ made for this run alone
-            parent = parent.parent
+    if not names <= _START_ONLY | {f"{hc.job.name}.log"}:
+        return
+    shutil.rmtree(run_dir, ignore_errors=True)
+    if hc.mode == RunMode.MULTIRUN or _EXISTED is None:
+        return  # a sweep's dir is shared by its jobs
+    parent = run_dir.parent
+    while parent not in _EXISTED and parent.resolve() != cwd and not any(parent.iterdir()):
+        parent.rmdir()  # outputs/train/ made for this run alone
+        parent = parent.parent
 
 
 def hydra_error(err: BaseException) -> str | None:
@@ -344,12 +378,14 @@ def hydra_error(err: BaseException) -> str | None:
     return None
 
 
-def _one_line_hydra_errors() -> None:
+def one_line_hydra_errors() -> None:
     """Hydra reports its own errors (composition, override parsing: raised before any task
     function runs) in ``hydra._internal.utils.run_and_report``, as several lines with exit
     status 1; it has no public hook for them. Wraps that function so that those errors print
     one line and exit with ``EXIT_BAD_INPUT``; every other error (and all of them with
-    ``HYDRA_FULL_ERROR=1``) goes on to Hydra's report unchanged."""
+    ``HYDRA_FULL_ERROR=1``), and any raised inside a task function, goes on to Hydra's report
+    unchanged. The entry modules install it when they are imported (not ``uav_torchrl``
+    itself: a user's own Hydra app that imports the package keeps Hydra's reports)."""
     from hydra._internal import utils as hydra_utils
 
     report = hydra_utils.run_and_report
@@ -362,6 +398,8 @@ def _one_line_hydra_errors() -> None:
             try:
                 return func()
             except Exception as err:
+                if getattr(err, "uav_from_task", False):  # raised inside the run: a bug
+                    raise
                 message = hydra_error(err)
                 if message is None or _full_error():
                     raise
@@ -374,4 +412,3 @@ def _one_line_hydra_errors() -> None:
 
 
 _register_resolvers()
-_one_line_hydra_errors()

@@ -20,7 +20,7 @@ from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
 from uav_torchrl.agents.base import Agent
-from uav_torchrl.cli import entry_point
+from uav_torchrl.cli import entry_point, one_line_hydra_errors
 from uav_torchrl.components import make_agent
 from uav_torchrl.errors import config_scope
 from uav_torchrl.training.checkpoint import CheckpointError, config_mismatch, load_checkpoint
@@ -28,6 +28,8 @@ from uav_torchrl.training.evaluation import evaluate_policy, evaluation_report, 
 from uav_torchrl.training.experiment import fresh_networks
 from uav_torchrl.training.resume import checkpoint_path
 from uav_torchrl.utils import tune_allocator
+
+one_line_hydra_errors()  # Hydra's own errors (an unknown key, ...) as one line, exit 2
 
 log = logging.getLogger("uav_torchrl.evaluate")
 

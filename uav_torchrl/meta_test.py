@@ -32,7 +32,7 @@ from omegaconf import DictConfig
 
 from uav_torchrl.agents.heuristics import evaluate_baselines
 from uav_torchrl.agents.mlcadrl import MLCADRL, held_out_tasks
-from uav_torchrl.cli import entry_point
+from uav_torchrl.cli import entry_point, one_line_hydra_errors
 from uav_torchrl.envs import Task
 from uav_torchrl.errors import ConfigError, check_bool, check_number, config_scope
 from uav_torchrl.evaluate import load_agent
@@ -46,6 +46,8 @@ from uav_torchrl.meta.adaptation import (
     adaptation_curve,
 )
 from uav_torchrl.utils import tune_allocator
+
+one_line_hydra_errors()  # Hydra's own errors (an unknown key, ...) as one line, exit 2
 
 log = logging.getLogger("uav_torchrl.meta_test")
 

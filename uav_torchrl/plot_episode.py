@@ -18,10 +18,12 @@ from omegaconf import DictConfig
 from tensordict import TensorDictBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-from uav_torchrl.cli import entry_point
+from uav_torchrl.cli import entry_point, one_line_hydra_errors
 from uav_torchrl.envs import keys as K
 from uav_torchrl.evaluate import build_policy, run_policy_job
 from uav_torchrl.plots import plt
+
+one_line_hydra_errors()  # Hydra's own errors (an unknown key, ...) as one line, exit 2
 
 log = logging.getLogger("uav_torchrl.plot_episode")
 

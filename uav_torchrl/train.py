@@ -21,7 +21,7 @@ from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
 from uav_torchrl.agents.heuristics import evaluate_baselines
-from uav_torchrl.cli import entry_point
+from uav_torchrl.cli import entry_point, one_line_hydra_errors
 from uav_torchrl.errors import EXIT_SIGNAL_BASE, RunDirError, check_choice
 from uav_torchrl.training.evaluation import format_table, summarize
 from uav_torchrl.training.experiment import Experiment
@@ -35,6 +35,8 @@ from uav_torchrl.training.resume import (
     with_resumable_keys,
 )
 from uav_torchrl.utils import tune_allocator
+
+one_line_hydra_errors()  # Hydra's own errors (an unknown key, ...) as one line, exit 2
 
 log = logging.getLogger("uav_torchrl.train")
 
@@ -64,10 +66,14 @@ def main(cfg: DictConfig) -> float:
     if action == "keep":  # a finished job
         log.info("%s finished earlier (existing=continue): kept as it is", run_dir)
         return objective(json.loads((run_dir / "eval.json").read_text())["metrics"])
+    clear = None
     if action == "overwrite":  # existing=overwrite, or continue with nothing to resume
-        clear_run(run_dir, run_dir / f"{hc.job.name}.log")
-        log.info("%s held a run (existing=%s): its files deleted, training anew", run_dir,
-                 cfg.existing)  # fmt: skip
+
+        def clear() -> None:  # once the new run is built and checked
+            clear_run(run_dir, run_dir / f"{hc.job.name}.log", cfg.logger.get("name"))
+            log.info("%s held a run (existing=%s): its files deleted, training anew", run_dir,
+                     cfg.existing)  # fmt: skip
+
     if action == "resume":  # stopped, or finished with a smaller budget
         cfg.resume = str(run_dir)
     if cfg.resume:
@@ -79,7 +85,7 @@ def main(cfg: DictConfig) -> float:
         choices = resumed_choices(checkpoint, choices)
         log.info("resuming %s at iteration %d (%d frames)", cfg.resume, checkpoint["iteration"],
                  checkpoint["frames"])  # fmt: skip
-    experiment = Experiment(cfg, run_dir, name=name, choices=choices)
+    experiment = Experiment(cfg, run_dir, name=name, choices=choices, before_writing=clear)
     report = experiment.run()
     if report is None:
         stopped(experiment)

@@ -108,3 +108,14 @@ def test_a_run_dir_made_with_other_overrides_is_not_reused(tmp_path):
     with pytest.raises(ValueError, match=r"only there \['seed=0'\], only now \['seed=1'\]"):
         common.train(["trainer=smoke", "seed=1"], run, "cadrl")
     assert common.train(["trainer=smoke", "seed=0"], run, "cadrl") == run  # same: reused
+
+
+def test_a_bad_override_of_the_studys_runs_is_one_line_naming_it(tmp_path):
+    env = {k: v for k, v in os.environ.items() if k != "HYDRA_FULL_ERROR"}
+    done = subprocess.run([sys.executable, "-m", "uav_torchrl.train", "experiment=fig7_task_change",
+                           "task_change.overrides=['agent.nope=1']", "budget=smoke",
+                           f"hydra.run.dir={tmp_path / 'run'}"],
+                          capture_output=True, text=True, env=env, timeout=300)  # fmt: skip
+    assert done.returncode == 2, done.stderr[-2000:]
+    first = done.stderr.strip().splitlines()[0]
+    assert "a run of the study: agent.nope is not a config key" in first, first

@@ -211,3 +211,54 @@ def test_help_lists_every_config_group_with_the_launchers_and_sweepers_hydra_can
             assert any(line.split()[0] == name for line in block if line.strip()), (name, block)
     assert len(lines) < 150, len(lines)
     assert "n_sensors=20" in out.stdout  # every value still shown, as key=value
+
+
+# -- after review: what a failed start or an overwrite must never delete ---------------------
+def test_a_failed_start_keeps_empty_dirs_and_parents_that_were_there_and_the_working_dir(tmp_path):
+    (tmp_path / "pre_empty").mkdir()
+    (tmp_path / "usr" / "keep").mkdir(parents=True)
+    (tmp_path / "here").mkdir()
+    one_line_error(cli(tmp_path, "train", *SMALL, "seed=-1", "hydra.run.dir=pre_empty"))
+    one_line_error(cli(tmp_path, "train", *SMALL, "seed=-1", "hydra.run.dir=usr/keep/run1"))
+    one_line_error(cli(tmp_path / "here", "train", *SMALL, "seed=-1", "hydra.run.dir=."))
+    assert (tmp_path / "pre_empty").is_dir() and (tmp_path / "here").is_dir()
+    assert (tmp_path / "usr" / "keep").is_dir() and not (
+        tmp_path / "usr" / "keep" / "run1"
+    ).exists()
+    one_line_error(cli(tmp_path, "train", *SMALL, "seed=-1"))  # its own outputs/train/<time>
+    assert not (tmp_path / "outputs").exists()
+
+
+def test_overwrite_deletes_only_the_runs_files_and_only_once_the_new_run_is_checked(tmp_path):
+    run_dir = tmp_path / "x"
+    assert cli(tmp_path, "train", *SMALL, "logger=csv", "hydra.run.dir=x").returncode == 0
+    (run_dir / "checkpoints" / "my_best_copy.pt").write_text("mine")
+    (run_dir / "csv" / "notes.txt").write_text("mine")
+    typo = cli(tmp_path, "train", *SMALL, "existing=overwrite", "agent.loss.max_kl=-1",
+               "hydra.run.dir=x")  # fmt: skip
+    assert "agent.loss.max_kl=-1" in one_line_error(typo)
+    assert (run_dir / "checkpoints" / "last.pt").is_file()  # the earlier run is still there
+    assert (run_dir / "metrics.csv").is_file()
+    over = cli(tmp_path, "train", *SMALL, "existing=overwrite", "hydra.run.dir=x")
+    assert over.returncode == 0, over.stderr[-3000:]
+    assert (run_dir / "checkpoints" / "my_best_copy.pt").read_text() == "mine"
+    assert (run_dir / "csv" / "notes.txt").read_text() == "mine"
+    assert not (run_dir / "csv" / "x").exists()  # the earlier run's CSV logger folder
+
+
+def test_a_run_dir_holding_an_evaluate_report_is_refused_in_one_line(tmp_path):
+    (tmp_path / "x").mkdir()
+    (tmp_path / "x" / "eval.json").write_text(json.dumps({"policy": "greedy", "metrics": {}}))
+    line = one_line_error(cli(tmp_path, "train", *SMALL, "hydra.run.dir=x"))
+    assert "holds a run" in line and "existing=overwrite" in line
+
+
+def test_importing_the_package_leaves_hydras_error_reports_alone(tmp_path):
+    code = ("import uav_torchrl, uav_torchrl.cli\n"
+            "from hydra._internal import utils\n"
+            "assert not getattr(utils.run_and_report, 'one_line', False)\n"
+            "import uav_torchrl.train\n"
+            "assert utils.run_and_report.one_line\n")  # fmt: skip
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=120)  # fmt: skip
+    assert done.returncode == 0, done.stderr[-2000:]

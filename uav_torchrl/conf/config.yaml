@@ -19,6 +19,9 @@ compare_baselines: true      # after training on env=uav, print the AoI heuristi
 compare_planner: true        # ... and the planning reference (policy=planner's defaults; about 0.5 s an episode here)
 
 hydra:
+  callbacks:
+    run_dirs:                  # records which dirs existed: a failed start removes only what it made
+      _target_: uav_torchrl.cli.RunDirRecorder
   run:
     dir: ${uav_run_dir:${resume},outputs/train/${now:%Y-%m-%d_%H-%M-%S}}
   output_subdir: ${uav_output_subdir:${resume}}

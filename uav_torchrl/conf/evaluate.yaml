@@ -16,6 +16,9 @@ eval:
   deterministic: true        # stochastic policies act at their mode
 
 hydra:
+  callbacks:
+    run_dirs:                  # records which dirs existed: a failed start removes only what it made
+      _target_: uav_torchrl.cli.RunDirRecorder
   run:
     dir: outputs/evaluate/${now:%Y-%m-%d_%H-%M-%S}
   sweep:

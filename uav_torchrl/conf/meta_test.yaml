@@ -23,6 +23,9 @@ meta_test:
   output: null               # JSON path; null = <run dir>/meta_test.json
 
 hydra:
+  callbacks:
+    run_dirs:                  # records which dirs existed: a failed start removes only what it made
+      _target_: uav_torchrl.cli.RunDirRecorder
   run:
     dir: outputs/meta_test/${now:%Y-%m-%d_%H-%M-%S}
   sweep:

@@ -16,6 +16,9 @@ eval:                        # one episode (what evaluate's policy builder reads
   deterministic: true        # stochastic policies act at their mode
 
 hydra:
+  callbacks:
+    run_dirs:                  # records which dirs existed: a failed start removes only what it made
+      _target_: uav_torchrl.cli.RunDirRecorder
   run:
     dir: outputs/plot_episode/${now:%Y-%m-%d_%H-%M-%S}
   sweep:

@@ -33,6 +33,10 @@ def train_config(overrides: Sequence[str]) -> DictConfig:
     try:
         with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
             return compose("config", overrides=list(overrides))
+    except HydraException as err:  # a bad override of the study's (task_change.overrides)
+        from uav_torchrl.cli import hydra_error
+
+        raise ValueError(f"a run of the study: {hydra_error(err) or err}") from err
     finally:
         restore_gh_from_backup(backup)
 

@@ -5,8 +5,11 @@ builds it like the ``multi_sync`` collector, from the same per-worker env factor
 
 from __future__ import annotations
 
+import math
 import re
+import signal
 import sys
+import threading
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from typing import Any
@@ -16,7 +19,7 @@ from tensordict import TensorDictBase
 from torchrl.collectors import BaseCollector, Collector
 from torchrl.envs import EnvBase
 
-from uav_torchrl.errors import user_error
+from uav_torchrl.errors import ConfigError, user_error
 
 RAY_WORKER_FAILED = "trainer.collector=ray: worker {} failed"  # + ": <its error type>: <message>"
 
@@ -69,9 +72,12 @@ def ray_collector(factories: list[Callable[[], EnvBase]], policy: torch.nn.Modul
     from torchrl.collectors.distributed import RayCollector
 
     joined = ray.is_initialized()
+    cpus = math.ceil(len(factories) * cpus_per_worker)  # Ray takes whole CPUs for an instance
     init = {"address": address, "include_dashboard": False,  # "local": a new instance, always
-            "num_cpus": len(factories) * cpus_per_worker if address == "local" else None,
+            "num_cpus": cpus if address == "local" else None,
             "log_to_driver": False, "logging_level": "warning"}  # fmt: skip
+    main_thread = threading.current_thread() is threading.main_thread()
+    sigterm = signal.getsignal(signal.SIGTERM) if main_thread else None
     with ray_worker_errors():
         try:
             collector = RayCollector(
@@ -80,10 +86,20 @@ def ray_collector(factories: list[Callable[[], EnvBase]], policy: torch.nn.Modul
                 collector_kwargs=[{**collector_kwargs, "seed": s} for s in seeds],
                 remote_configs={"num_cpus": cpus_per_worker},
             )  # fmt: skip
+        except (ConnectionError, TimeoutError) as err:  # no cluster at that address
+            if not joined:
+                ray.shutdown()
+            raise ConfigError("trainer.ray.address", address, "local, or the address of a "
+                              "running Ray cluster (host:port, auto, ray://host:port)",
+                              f"cannot be reached ({' '.join(str(err).split())[:200]})",
+                              ) from err  # fmt: skip
         except BaseException:
             if not joined:  # the half-built collector's traceback holds its Ray instance
                 ray.shutdown()
             raise
+        finally:
+            if main_thread:  # ray.init installs a SIGTERM handler that outlives the run
+                signal.signal(signal.SIGTERM, sigterm)
         try:
             collector.update_policy_weights_()
         except BaseException:

@@ -15,7 +15,7 @@ import math
 import multiprocessing
 import signal
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -92,14 +92,18 @@ class Experiment:
             ``device``, ``resume``).
         run_dir: the output folder (Hydra's run dir); replaced by ``cfg.resume`` when resuming.
         name: the agent's name in ``eval.json`` (the ``agent`` config choice).
+        before_writing: called once everything is built and checked, before the run writes
+            anything into ``run_dir`` (``existing=overwrite`` deletes the earlier run there).
         choices: the config group choices (Hydra's ``runtime.choices``, ``{"agent": "cadrl",
             ...}``), kept in the checkpoint so that a resume with another choice is named as
             one; None when unknown.
     """
 
     def __init__(self, cfg: DictConfig, run_dir: Path, name: str = "agent",
-                 choices: dict[str, Any] | None = None) -> None:  # fmt: skip
+                 choices: dict[str, Any] | None = None,
+                 before_writing: Callable[[], None] | None = None) -> None:  # fmt: skip
         self.cfg, self.name, self.choices = cfg, name, choices
+        self._before_writing = before_writing
         resume = Path(cfg.resume) if cfg.get("resume") else None
         if resume is not None and resume.suffix == ".pt":  # RUN_DIR/checkpoints/last.pt
             resume = resume.parents[1]
@@ -138,6 +142,8 @@ class Experiment:
         self.run_dir.mkdir(parents=True, exist_ok=True)
         self._make_collector()
         try:
+            if self._before_writing is not None:  # all is built: an earlier run may go now
+                self._before_writing()
             self._make_logger(checkpoint)
             self._start_iteration = 0  # the iteration count when the envs last started afresh
             self._good_iteration = checkpoint["iteration"] if checkpoint else None
@@ -443,7 +449,9 @@ class Experiment:
         env = env_cfg.to_dict() if env_cfg is not None else self._plain_config()["env"]
         report = evaluation_report(self.name, self.cfg.trainer.eval_episodes, stats, env)
         report.update({"checkpoint": str(self.ckpt_path), "frames": self.frames})
-        (self.run_dir / "eval.json").write_text(json.dumps(report, indent=2))
+        tmp = self.run_dir / "eval.json.tmp"  # whole or absent: existing= reads it
+        tmp.write_text(json.dumps(report, indent=2))
+        tmp.replace(self.run_dir / "eval.json")
         return report
 
     def _checkpoint(self) -> None:

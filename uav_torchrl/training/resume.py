@@ -60,8 +60,7 @@ EXISTING = ("refuse", "continue", "overwrite")
 # A run dir holding any of these holds a run.
 RUN_FILES = ("checkpoints/last.pt", "metrics.csv", "eval.json")
 # What a train run writes (``existing=overwrite`` deletes them; its log file is emptied).
-RUN_OUTPUTS = ("checkpoints", "metrics.csv", "eval.json", "baselines.json", "wandb", "csv",
-               "tensorboard")  # fmt: skip
+RUN_OUTPUTS = ("checkpoints/last.pt", "metrics.csv", "eval.json", "baselines.json")
 SHOWN_CONFLICTS = 5  # keys named in a resume conflict (after the config group choices)
 
 
@@ -197,15 +196,27 @@ def holds_run(run_dir: Path) -> bool:
     return any((run_dir / name).is_file() for name in RUN_FILES)
 
 
+def eval_frames(run_dir: Path) -> int | None:
+    """The frames of the train run's ``eval.json`` in ``run_dir``; None when there is none, or
+    it is not a train run's (an ``evaluate`` report has no frames) or not whole."""
+    try:
+        return int(json.loads((run_dir / "eval.json").read_text())["frames"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
 def held_frames(run_dir: Path) -> int:
     """The frames of the run ``run_dir`` holds: its ``eval.json``'s, else its ``metrics.csv``'s
     last row's, else its checkpoint's."""
-    if (run_dir / "eval.json").is_file():
-        return int(json.loads((run_dir / "eval.json").read_text())["frames"])
+    if (frames := eval_frames(run_dir)) is not None:
+        return frames
     if (run_dir / "metrics.csv").is_file() and (rows := read_rows(run_dir / "metrics.csv", 10**18)):
         return int(rows[-1]["frames"])
     ckpt = checkpoint_path(run_dir)
-    return int(load_checkpoint(ckpt)["frames"]) if ckpt.is_file() else 0
+    try:
+        return int(load_checkpoint(ckpt)["frames"]) if ckpt.is_file() else 0
+    except CheckpointError:  # a corrupt checkpoint still holds a run: the refusal names it
+        return 0
 
 
 def existing_action(run_dir: Path, existing: Any, total_frames: Any) -> str:
@@ -220,20 +231,36 @@ def existing_action(run_dir: Path, existing: Any, total_frames: Any) -> str:
         return "overwrite"
     if existing != "continue":
         return "refuse"
-    done = run_dir / "eval.json"
-    if done.is_file() and json.loads(done.read_text())["frames"] >= total_frames:
+    done = eval_frames(run_dir)
+    if done is not None and done >= total_frames:
         return "keep"
     return "resume" if checkpoint_path(run_dir).is_file() else "overwrite"
 
 
-def clear_run(run_dir: Path, log_file: Path) -> None:
-    """Deletes what an earlier run wrote into ``run_dir`` (:data:`RUN_OUTPUTS`; other files
-    stay) and empties ``log_file`` (the entry point's log, which Hydra has opened to append)."""
-    for name in RUN_OUTPUTS:
-        path = run_dir / name
-        if path.is_dir():
-            shutil.rmtree(path)
-        elif path.exists():
+def clear_run(run_dir: Path, log_file: Path, exp_name: str | None = None) -> None:
+    """Deletes what an earlier run wrote into ``run_dir`` and empties ``log_file`` (the entry
+    point's log, which Hydra has opened to append): its checkpoint, ``metrics.csv``,
+    ``eval.json``, ``baselines.json``, wandb's offline runs and the CSV and TensorBoard
+    loggers' folders of its name (``exp_name``, else the run dir's name). Other files stay, in
+    those folders too, and a folder is removed only when that leaves it empty."""
+    name = exp_name or run_dir.name
+    owned = [run_dir / n for n in RUN_OUTPUTS]
+    owned += [
+        run_dir / "checkpoints" / "last.pt.tmp",
+        run_dir / "metrics.csv.tmp",
+        run_dir / "eval.json.tmp",
+        run_dir / "csv" / name,
+        run_dir / "tensorboard" / name,
+    ]
+    owned += sorted((run_dir / "wandb").glob("offline-run-*"))
+    owned += [run_dir / "wandb" / n for n in ("latest-run", "debug.log", "debug-internal.log")]
+    for path in owned:
+        if path.is_symlink() or path.is_file():
             path.unlink()
+        elif path.is_dir():
+            shutil.rmtree(path)
+    for folder in ("checkpoints", "wandb", "csv", "tensorboard"):
+        if (run_dir / folder).is_dir() and not any((run_dir / folder).iterdir()):
+            (run_dir / folder).rmdir()
     if log_file.is_file():
         log_file.write_bytes(b"")
