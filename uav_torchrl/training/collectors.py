@@ -114,16 +114,19 @@ def ray_worker_errors(stopping: Callable[[], bool] = lambda: False) -> Iterator[
     error (``trainer.collector=ray: worker 1 failed: ConfigError: ...``), in place of Ray's dump
     of both processes' tracebacks: a ``ValueError`` where the worker's error is one the user can
     fix (the entry points print it and exit 2), else a ``RuntimeError``. Other errors pass. A Ray
-    error while ``stopping()`` ends the block quietly: the stop signal reached the workers too
-    (Slurm's SIGTERM goes to all of a job's processes; a terminal's Ctrl-C to its group)."""
+    error (or the ``OSError`` of a pipe to a Ray process that is gone) while ``stopping()`` ends
+    the block quietly: the stop signal reached the workers too (Slurm's SIGTERM goes to all of a
+    job's processes; a terminal's Ctrl-C to its group)."""
     try:
         yield
     except Exception as err:
         ray = sys.modules.get("ray")
-        if ray is None or not isinstance(err, ray.exceptions.RayError):
+        if ray is None:
             raise
-        if stopping():
-            return
+        if stopping() and isinstance(err, ray.exceptions.RayError | OSError):
+            return  # the workers or Ray's own processes went with the signal (a broken pipe)
+        if not isinstance(err, ray.exceptions.RayError):
+            raise
         text = re.sub(r"\x1b\[[0-9;]*m", "", str(err))  # Ray colours the actor's name
         failed = re.escape(RAY_WORKER_FAILED).replace(r"\{\}", r"\d+")
         found = re.search(rf"(ValueError|RuntimeError): ({failed}: .*)", text)
