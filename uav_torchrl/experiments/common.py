@@ -7,8 +7,7 @@ from __future__ import annotations
 import json
 import signal
 import sys
-from collections.abc import Iterator, Sequence
-from contextlib import contextmanager
+from collections.abc import Sequence
 from pathlib import Path
 
 from hydra import compose, initialize_config_dir
@@ -18,7 +17,6 @@ from hydra.initialize import get_gh_backup, restore_gh_from_backup
 from omegaconf import DictConfig
 
 from uav_torchrl.cli import CONF_DIR
-from uav_torchrl.errors import EXIT_BAD_INPUT, EXIT_DIVERGED, TrainingDivergedError, user_error
 from uav_torchrl.training.evaluation import mean_ci
 from uav_torchrl.training.experiment import Experiment
 from uav_torchrl.training.logging import read_rows
@@ -76,22 +74,6 @@ def train(overrides: Sequence[str], run_dir: Path, name: str) -> Path:
     return run_dir
 
 
-@contextmanager
-def study_errors(prog: str) -> Iterator[None]:
-    """As the entry points do: an error the user can fix (a bad override or value, a run dir
-    made with other overrides, a checkpoint) prints one line and exits with 2 (3 for a run that
-    turned non-finite); any other error keeps its traceback."""
-    try:
-        yield
-    except Exception as err:
-        found = err if isinstance(err, HydraException) else user_error(err)
-        if found is None:
-            raise
-        print(f"{prog}: error: {' '.join(str(found).split())}", file=sys.stderr)
-        diverged = isinstance(found, TrainingDivergedError)
-        raise SystemExit(EXIT_DIVERGED if diverged else EXIT_BAD_INPUT) from err
-
-
 def meta_frames(meta_iterations: int, overrides: Sequence[str] = ()) -> int:
     """The frames of ``meta_iterations`` meta-iterations of the ``agent=mlcadrl`` config."""
     cfg = train_config(["agent=mlcadrl", *overrides])
@@ -105,4 +87,4 @@ def curve(run_dir: Path, metric: str = "eval/cost") -> list[tuple[float, float]]
             if metric in r]  # fmt: skip
 
 
-__all__ = ["curve", "mean_ci", "meta_frames", "quoted", "study_errors", "train", "train_config"]
+__all__ = ["curve", "mean_ci", "meta_frames", "quoted", "train", "train_config"]
