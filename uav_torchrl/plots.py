@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 from pathlib import Path
 
 import matplotlib
@@ -58,12 +59,20 @@ def learning_curve(run_dir: Path, out: Path, metric: str | None = None,
     return save_figure(fig, ax, out)
 
 
+def _job_order(path: Path) -> list[int | str]:
+    """Sort key of a folder name with its numbers compared as numbers: Hydra's job folders
+    (``<job number>_<overrides>``) in the sweep's order, ``2_...`` before ``10_...``."""
+    return [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", path.name)]
+
+
 def run_dirs(path: Path) -> list[Path]:
     """``path`` if it is a run dir (it holds ``metrics.csv``), else its job folders that are."""
     if (path / "metrics.csv").is_file():
         return [path]
     found = (
-        sorted(p for p in path.glob("*") if (p / "metrics.csv").is_file()) if path.is_dir() else []
+        sorted((p for p in path.glob("*") if (p / "metrics.csv").is_file()), key=_job_order)
+        if path.is_dir()
+        else []
     )
     if not found:
         raise ValueError(f"{path} is neither a run dir nor a multirun dir of run dirs")

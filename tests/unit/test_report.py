@@ -51,6 +51,18 @@ def test_the_report_groups_seeds_by_their_overrides_and_writes_csv_table_and_fig
         assert (tmp_path / "rep" / f"eval_cost{suffix}").stat().st_size > 0
 
 
+def test_the_report_lists_a_sweeps_labels_in_the_order_of_hydras_job_numbers(tmp_path):
+    # Hydra numbers its jobs 0..N-1: by name, "10_..." would come before "3_..." and the table
+    # would list N = 8, 20, 24, 12, 16.
+    multi = tmp_path / "multi"
+    for job, n in enumerate((8, 12, 16, 20, 24)):
+        for seed in range(3):
+            number = 3 * job + seed
+            fake_run(multi, f"{number}_env.n_sensors={n},seed={seed}",
+                     [f"env.n_sensors={n}", f"seed={seed}"], [1.0], {"cost": 1.0})  # fmt: skip
+    assert list(gather([multi])) == [f"env.n_sensors={n}" for n in (8, 12, 16, 20, 24)]
+
+
 def test_a_dir_without_runs_is_a_clear_error(tmp_path, capsys):
     with pytest.raises(SystemExit):
         main([str(tmp_path)])
