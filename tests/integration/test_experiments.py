@@ -46,6 +46,7 @@ def test_the_task_change_study_runs_its_jobs_keeps_them_and_reports(tmp_path, ca
         check_curves(r, 30)
         greedy, random = r["heuristics"]["greedy"], r["heuristics"]["random"]
         assert len(greedy) == 2 and all(g < x for g, x in zip(greedy, random, strict=True))
+        assert len(r["heuristics"]["planner"]) == 2  # the planning reference on both tasks
     tl = next(j for j in jobs if "tlcadrl" in j.name)
     assert (tl / "pretrain" / "tlcadrl" / "eval.json").is_file()  # its source task
     stamp = (tl / "task_change.json").stat().st_mtime
@@ -56,7 +57,10 @@ def test_the_task_change_study_runs_its_jobs_keeps_them_and_reports(tmp_path, ca
     table = (sweep / "report" / "task_change.md").read_text()
     assert "| cadrl |" in table and "| tlcadrl |" in table and "30 episodes" in table
     assert "| AoI heuristic at its best speed |" in table
+    assert "| planner (lookahead over the gain heuristic) |" in table
     assert (sweep / "report" / "fig7_task_change.png").read_bytes()[:4] == b"\x89PNG"
+    report([str(sweep)])  # again: the report's own task_change.json is not read as a job
+    assert (sweep / "report" / "task_change.md").read_text() == table
 
 
 @pytest.mark.slow  # about 4 minutes: every method's pretraining and both phases
@@ -119,3 +123,13 @@ def test_a_bad_override_of_the_studys_runs_is_one_line_naming_it(tmp_path):
     assert done.returncode == 2, done.stderr[-2000:]
     first = done.stderr.strip().splitlines()[0]
     assert "a run of the study: agent.nope is not a config key" in first, first
+
+
+def test_a_corrupt_job_result_is_named_by_the_report(tmp_path, capsys):
+    job = tmp_path / "0_seed=0,task_change.method=cadrl"
+    job.mkdir()
+    (job / "task_change.json").write_text('{"method": "cad')
+    with pytest.raises(SystemExit):
+        report([str(tmp_path)])
+    err = capsys.readouterr().err
+    assert f"{job / 'task_change.json'} is not a task-change result" in err

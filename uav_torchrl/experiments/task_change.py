@@ -19,8 +19,9 @@ A job of the study is one method (``task_change.method``) and one seed:
 A job pretrains what its method starts from (in ``<job>/pretrain/``), then fine-tunes with
 CADRL's TRPO in batches of 10 whole episodes, evaluated (deterministic, 20 episodes of seed + 1,
 the same for every method) before training and after every batch (``<job>/phase<k>/``). It writes
-``<job>/task_change.json``: its two curves, its pretraining budget and the AoI heuristics' and
-random's cost on the same evaluation episodes. Finished runs are reused and killed ones resumed,
+``<job>/task_change.json``: its two curves, its pretraining budget and the AoI heuristics',
+random's and (``compare_planner``, on in the study) the planning reference's cost on the same
+evaluation episodes. Finished runs are reused and killed ones resumed,
 so a study launched again continues where it stopped. The report (:func:`write_report`) puts the
 jobs together: ``task_change.json`` (every curve), ``task_change.md`` (the cost 0, 10, 50, 200 and
 ``episodes`` episodes after the switch, mean and 95% interval over seeds) and the figure.
@@ -36,7 +37,7 @@ from typing import Any
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
-from uav_torchrl.agents.heuristics import BASELINE_NAMES, evaluate_baselines
+from uav_torchrl.agents.heuristics import BASELINE_NAMES, PLANNER_NAME, evaluate_baselines
 from uav_torchrl.envs import default_task
 from uav_torchrl.errors import ConfigError, check_choice, check_number
 from uav_torchrl.evaluate import load_agent
@@ -144,13 +145,15 @@ def adapt_meta_policy(meta_run: Path, task: list[str], seed: int, out: Path,
     return curve_points, init
 
 
-def heuristic_costs(seed: int, tasks: Sequence[list[str]]) -> dict[str, list[float]]:
-    """The heuristics' cost on each task's evaluation episodes (those of the
-    fine-tuning runs): ``{"greedy": [task 0, task 1], "greedy_tuned": [...], ...}``."""
+def heuristic_costs(seed: int, tasks: Sequence[list[str]],
+                    planner: bool = True) -> dict[str, list[float]]:  # fmt: skip
+    """The heuristics' (and, with ``planner``, the planning reference's) cost on each task's
+    evaluation episodes (those of the fine-tuning runs): ``{"greedy": [task 0, task 1],
+    "greedy_tuned": [...], ...}``."""
     out: dict[str, list[float]] = {}
     for task in tasks:
         env = instantiate(train_config(["agent=cadrl", *task]).env, batch_size=[20], device="cpu")
-        for label, metrics in evaluate_baselines(env, seed + 1, 20).items():
+        for label, metrics in evaluate_baselines(env, seed + 1, 20, planner=planner).items():
             out.setdefault(label, []).append(metrics["cost"].double().mean().item())
     return out
 
@@ -185,9 +188,12 @@ def run_job(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
             curves.append(curve(run))
             carried = run if method == "tlcadrl" else source
     result = {"method": method, "seed": seed, "episodes": episodes, "budget": budget,
-              "curves": curves, "heuristics": heuristic_costs(seed, t["tasks"]),
+              "curves": curves,
+              "heuristics": heuristic_costs(seed, t["tasks"], bool(cfg.compare_planner)),
               "objective": curves[-1][-1][1]}  # fmt: skip
-    path.write_text(json.dumps(result, indent=1))
+    tmp = path.with_suffix(".json.tmp")  # whole or absent: a study launched again reads it
+    tmp.write_text(json.dumps(result, indent=1))
+    tmp.replace(path)
     return result
 
 
@@ -209,8 +215,8 @@ def table(results: dict[int, dict], episodes: int, budgets: dict[str, str],
             mean, half = mean_ci([cost_at(r[method][1], mark) for r in results.values()])
             cells.append(f"{mean:.1f} ± {half:.1f}")
         lines.append(f"| {method} | {budgets[method]} | " + " | ".join(cells) + " |")
-    for label, name in BASELINE_NAMES.items():
-        if not all(label in h for h in heuristics.values()):  # a result from before it existed
+    for label, name in {**BASELINE_NAMES, "planner": PLANNER_NAME}.items():
+        if not all(label in h for h in heuristics.values()):  # not played (or before it existed)
             continue
         mean, half = mean_ci([h[label][1] for h in heuristics.values()])
         lines.append(f"| {name} | none | " + " | ".join([f"{mean:.1f} ± {half:.1f}"] * len(marks))
@@ -221,7 +227,8 @@ def table(results: dict[int, dict], episodes: int, budgets: dict[str, str],
 def figure(results: dict[int, dict], episodes: int, path: Path,
            heuristics: dict[int, dict[str, list[float]]]) -> None:  # fmt: skip
     """Cost against episodes (both tasks), mean and 95% interval over seeds per method; the AoI
-    heuristic's mean cost on each task dashed, at full speed and at its best speed."""
+    heuristic's mean cost on each task dashed, at full speed and at its best speed, and the
+    planning reference's where the jobs played it."""
     from uav_torchrl.plots import plt, save_figure  # the Agg backend
 
     fig, ax = plt.subplots(figsize=(8, 4.5))
@@ -235,11 +242,14 @@ def figure(results: dict[int, dict], episodes: int, path: Path,
             ax.plot(x, mean, color=f"C{i}", lw=1.5, label=method if phase == 0 else None)
             ax.fill_between(x, [m - h for m, h in stats], [m + h for m, h in stats],
                             color=f"C{i}", alpha=0.2)  # fmt: skip
-    for label, style in (("greedy", "--"), ("greedy_tuned", ":")):
+    names = {**BASELINE_NAMES, "planner": PLANNER_NAME}
+    for label, style in (("greedy", "--"), ("greedy_tuned", ":"), ("planner", "-.")):
+        if not all(label in h for h in heuristics.values()):
+            continue
         for phase in (0, 1):
             mean = mean_ci([h[label][phase] for h in heuristics.values()])[0]
             ax.hlines(mean, phase * episodes, (phase + 1) * episodes, colors="k", linestyles=style,
-                      lw=1, label=BASELINE_NAMES[label] if phase == 0 else None)  # fmt: skip
+                      lw=1, label=names[label] if phase == 0 else None)  # fmt: skip
     ax.axvline(episodes, color="k", ls=":", lw=1)
     ax.set_xlabel("episodes (16-SN task, then 12-SN task at new positions)")
     ax.set_ylabel("deterministic cost (20 evaluation episodes)")
@@ -250,10 +260,19 @@ def figure(results: dict[int, dict], episodes: int, path: Path,
 
 
 def jobs(study: Path) -> list[Path]:
-    """The job dirs of a task-change study (those holding a ``task_change.json``)."""
-    if (study / RESULT).is_file():
-        return [study]
-    return sorted(p.parent for p in study.glob(f"*/{RESULT}"))
+    """The job dirs of a task-change study (those holding a job's ``task_change.json``; not
+    the report's, which a report run again would otherwise read as a job)."""
+    candidates = [study] if (study / RESULT).is_file() else study.glob(f"*/{RESULT}")
+    return sorted(p.parent for p in candidates if _is_job_result(p))
+
+
+def _is_job_result(path: Path) -> bool:
+    try:
+        result = json.loads(path.read_text())
+    except ValueError as e:  # not this study's (a job's result is written whole)
+        raise ValueError(f"{path} is not a task-change result ({e}); delete it and launch the "
+                         "study again to redo that job's result") from None  # fmt: skip
+    return isinstance(result, dict) and "method" in result
 
 
 def write_report(dirs: Sequence[Path], out: Path) -> dict[str, Path]:

@@ -6,7 +6,7 @@ defaults:
   - override /budget: reduced
 existing: continue             # launched again, the study keeps its finished jobs and resumes the interrupted runs
 compare_baselines: false       # each job plays the heuristics on its own evaluation episodes (task_change.json)
-compare_planner: false
+compare_planner: true         # ... and the planning reference (policy=planner's defaults) beside them
 task_change:
   method: cadrl                # mlcadrl | tlcadrl | cadrl | cadrl_dr (the study sweeps all four)
   tasks:                       # the task before the switch, and the one after (env overrides; padded to 20 SNs, layouts outside the meta-training stream)
