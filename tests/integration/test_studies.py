@@ -1,8 +1,10 @@
 """The studies (``conf/experiment/``) as users launch them: every study composes with each of
 its sweep values; smoke multiruns through joblib and submitit_local leave per-job outputs that
 the report aggregates; a study launched again keeps its finished jobs and resumes a stopped
-one; the Optuna sweeper minimises the returned cost; the two-worker collector trains."""
+one; the Optuna sweeper minimises the returned cost; the two-worker collector trains, and
+each of its workers draws its own random numbers."""
 
+import functools
 import json
 import os
 import signal
@@ -11,14 +13,17 @@ import sys
 import time
 
 import pytest
+import torch
 import yaml
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
+from torchrl.envs.utils import RandomPolicy
 
 from tests.conftest import CONF_DIR
 from uav_torchrl.errors import ConfigError
 from uav_torchrl.report import main as report
-from uav_torchrl.training.experiment import Experiment
+from uav_torchrl.training.collectors import multi_sync_collector
+from uav_torchrl.training.experiment import WORKER_SEED_STRIDE, Experiment, collection_env
 from uav_torchrl.training.resume import with_resumable_keys
 
 STUDIES = sorted(p.stem for p in (CONF_DIR / "experiment").glob("*.yaml"))
@@ -197,6 +202,32 @@ def test_a_two_worker_collector_trains_in_a_joblib_job_and_resumes(tmp_path):
     out = train(tmp_path, f"resume='{job}'", "trainer.total_frames=3000")
     assert out.returncode == 0, out.stderr[-3000:]
     assert json.loads((job / "eval.json").read_text())["frames"] == 3000
+
+
+def random_moves_of_two_workers(seed: int) -> torch.Tensor:
+    """``trainer.collector=multi_sync``'s collector with two workers (its env factories and
+    seeds) and a policy drawing uniform actions from torch's RNG; the moves of one batch."""
+    cfg = OmegaConf.create({"_target_": "uav_torchrl.envs.make_uav_env", "n_sensors": 5})
+    seeds = [seed + (w + 1) * WORKER_SEED_STRIDE for w in range(2)]
+    factories = [functools.partial(collection_env, cfg, 2, s, "cpu") for s in seeds]
+    policy = RandomPolicy(collection_env(cfg, 2, 0, "cpu").full_action_spec)
+    collector = multi_sync_collector(factories, policy, seeds=seeds, frames_per_batch=40,
+                                     total_frames=40, device="cpu")  # fmt: skip
+    try:
+        batch = next(iter(collector))
+    finally:
+        collector.shutdown()
+    assert batch.batch_size == torch.Size([4, 10])  # worker 0's 2 envs, then worker 1's
+    return batch["action", "move"]
+
+
+def test_each_multi_sync_worker_draws_its_own_random_numbers_from_the_runs_seed():
+    # unseeded, a worker's torch starts from a seed drawn afresh in each process: the run's
+    # exploration noise would differ every time it is launched with the same seed
+    moves = random_moves_of_two_workers(seed=0)
+    torch.testing.assert_close(moves, random_moves_of_two_workers(seed=0), rtol=0, atol=0)
+    assert not torch.equal(moves[:2], moves[2:])
+    assert not torch.equal(moves, random_moves_of_two_workers(seed=1))
 
 
 @pytest.mark.parametrize(

@@ -1,27 +1,58 @@
-"""``trainer.collector=ray``: TorchRL's ``RayCollector`` over Ray actors, each a TorchRL
+"""The multi-process collectors. ``trainer.collector=multi_sync``: TorchRL's
+``MultiSyncCollector`` over worker processes (:func:`multi_sync_collector`).
+``trainer.collector=ray``: TorchRL's ``RayCollector`` over Ray actors, each a TorchRL
 ``Collector`` of its share of the envs (:func:`ray_collector`), and the one-line errors of a
 worker that failed (:func:`ray_worker_errors`). :class:`~uav_torchrl.training.experiment.Experiment`
-builds it like the ``multi_sync`` collector, from the same per-worker env factories and seeds."""
+builds both from the same per-worker env factories and seeds, and each worker seeds its own
+torch with its envs' seed."""
 
 from __future__ import annotations
 
+import functools
 import math
+import multiprocessing
 import re
 import signal
 import sys
 import threading
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from typing import Any
 
 import torch
 from tensordict import TensorDictBase
-from torchrl.collectors import BaseCollector, Collector
+from torchrl.collectors import BaseCollector, Collector, MultiSyncCollector
 from torchrl.envs import EnvBase
 
 from uav_torchrl.errors import ConfigError, user_error
 
 RAY_WORKER_FAILED = "trainer.collector=ray: worker {} failed"  # + ": <its error type>: <message>"
+
+
+class SeededWorker(Collector):
+    """One worker process of ``trainer.collector=multi_sync``: TorchRL's ``Collector`` whose
+    process seeds torch with ``seeds[worker_idx]`` (its envs' seed) before it builds anything.
+    Without it a worker's torch starts from a seed drawn afresh in each process, and a run's
+    exploration noise is not reproducible from its seed."""
+
+    def __init__(self, *args: Any, seeds: Sequence[int], worker_idx: int = 0,
+                 **kwargs: Any) -> None:  # fmt: skip
+        torch.manual_seed(seeds[worker_idx])
+        super().__init__(*args, worker_idx=worker_idx, **kwargs)
+
+
+def multi_sync_collector(
+    factories: list[Callable[[], EnvBase]], policy: Any, *, seeds: Sequence[int],
+    **collector_kwargs: Any,
+) -> MultiSyncCollector:  # fmt: skip
+    """TorchRL's ``MultiSyncCollector``: one :class:`SeededWorker` process per env factory,
+    its torch seeded with ``seeds[w]``, a batch their steps concatenated (``[num_envs, T]``)."""
+    if multiprocessing.get_start_method(allow_none=True) not in ("fork", "spawn", "forkserver"):
+        # a joblib (loky) job's own start method cannot start TorchRL's worker processes
+        multiprocessing.set_start_method("spawn", force=True)
+    worker = functools.partial(SeededWorker, seeds=tuple(seeds))
+    return MultiSyncCollector(factories, policy, cat_results=0, collector_class=worker,
+                              **collector_kwargs)  # fmt: skip
 
 
 class RayWorker(Collector):

@@ -12,7 +12,6 @@ import functools
 import importlib.util
 import json
 import math
-import multiprocessing
 import signal
 import time
 from collections.abc import Callable, Iterator
@@ -25,7 +24,7 @@ from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 from tensordict import TensorDict, TensorDictBase
 from torch import Tensor
-from torchrl.collectors import Collector, MultiSyncCollector
+from torchrl.collectors import Collector
 from torchrl.envs import EnvBase, RewardSum, TransformedEnv
 from tqdm import tqdm
 
@@ -48,7 +47,11 @@ from uav_torchrl.training.checkpoint import (
     save_checkpoint,
     set_rng_state,
 )
-from uav_torchrl.training.collectors import ray_collector, ray_worker_errors
+from uav_torchrl.training.collectors import (
+    multi_sync_collector,
+    ray_collector,
+    ray_worker_errors,
+)
 from uav_torchrl.training.evaluation import evaluation_report
 from uav_torchrl.training.logging import MetricsLogger, make_backend, read_rows
 from uav_torchrl.training.resume import ABSENT, RESUMABLE, checkpoint_path
@@ -247,13 +250,13 @@ class Experiment:
     def _make_collector(self) -> None:
         """``trainer.collector=single``: one collector over the run's batched env (its in-flight
         episodes go into the checkpoint). ``multi_sync``: TorchRL's ``MultiSyncCollector`` over
-        ``trainer.workers`` processes, each stepping ``num_envs / workers`` envs seeded apart;
-        a batch is their steps concatenated (the same ``[num_envs, T]`` layout), and the
-        policy's weights and buffers (exploration noise included) are sent to the workers after
-        every update. ``ray``: the same with ``trainer.workers`` Ray actors
-        (:func:`ray_collector`, ``trainer.ray``), whose stacked batches :meth:`_batches` lays
-        out as ``[num_envs, T]``. A resumed multi-process run starts its envs' episodes
-        afresh."""
+        ``trainer.workers`` processes (:func:`multi_sync_collector`), each stepping
+        ``num_envs / workers`` envs seeded apart, its torch seeded with their seed; a batch is
+        their steps concatenated (the same ``[num_envs, T]`` layout), and the policy's weights
+        and buffers (exploration noise included) are sent to the workers after every update.
+        ``ray``: the same with ``trainer.workers`` Ray actors (:func:`ray_collector`,
+        ``trainer.ray``), whose stacked batches :meth:`_batches` lays out as ``[num_envs, T]``.
+        A resumed multi-process run starts its envs' episodes afresh."""
         t = self.cfg.trainer
         batches = max(-(-(t.total_frames - self.frames) // t.frames_per_batch), 1)
         per_iteration = self.agent.batches_per_iteration  # whole iterations after a warm start
@@ -272,10 +275,7 @@ class Experiment:
             self.collector = ray_collector(factories, self.agent.policy, seeds=seeds,
                                            **t.ray, **common)  # fmt: skip
             return
-        if multiprocessing.get_start_method(allow_none=True) not in ("fork", "spawn", "forkserver"):
-            # a joblib (loky) job's own start method cannot start TorchRL's worker processes
-            multiprocessing.set_start_method("spawn", force=True)
-        self.collector = MultiSyncCollector(factories, self.agent.policy, cat_results=0, **common)
+        self.collector = multi_sync_collector(factories, self.agent.policy, seeds=seeds, **common)
 
     def _make_logger(self, checkpoint: dict[str, Any] | None) -> None:
         lg = self.cfg.logger
