@@ -102,6 +102,13 @@ def test_resuming_with_another_agent_names_the_choice_first_on_one_short_line(tm
     ), line
     assert "object at 0x" not in line
     assert len(re.findall(r"\(the run was trained with", line)) <= 5, line
+    # budget=<name> is trainer=<name>: refused as that, named by the run's trainer choice
+    line = one_line_error(cli(tmp_path, "train", f"resume={run_dir}", "budget=reduced"))
+    assert line.startswith(
+        f"error: cannot resume {run_dir} with other values: this run was trained with "
+        "trainer=smoke; you passed budget=reduced; "
+    ), line
+    assert "trainer.num_envs=40 (the run was trained with 10)" in line
     # a checkpoint written before the choices were saved still resumes, and says no less
     ckpt = run_dir / "checkpoints" / "last.pt"
     saved = torch.load(ckpt, weights_only=True)

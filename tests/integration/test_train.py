@@ -203,6 +203,18 @@ def test_resume_takes_the_run_config_and_rejects_other_values(tmp_path):
     assert "env.n_sensors=6 (the run was trained with 5)" in message
     assert "trainer.num_envs=40 (the run was trained with 10)" in message
     assert "trainer.total_frames" not in message.split(". Only")[0]  # resumable: no conflict
+    # budget=<name> is trainer=<name> (a global group with no key of its own): compared as
+    # that, not silently dropped; the run's own budget resumes
+    groups = [*groups, "budget"]
+    for budget, conflict in (("budget=default", True), ("budget=smoke", False)):
+        overrides = [f"resume={tmp_path / 'run'}", budget]
+        if conflict:
+            with pytest.raises(CheckpointError, match=r"trainer\.num_envs=40 \(the run was "
+                               r"trained with 10\)"):  # fmt: skip
+                resumed_config(composed(*overrides), overrides, groups)
+        else:
+            cfg, _ = resumed_config(composed(*overrides), overrides, groups)
+            assert cfg.trainer.total_frames == 4000  # the smoke preset's budget reaches it
 
 
 def test_a_non_finite_update_stops_training_and_keeps_the_last_good_checkpoint(tmp_path):

@@ -62,6 +62,9 @@ RUN_FILES = ("checkpoints/last.pt", "metrics.csv", "eval.json")
 # What a train run writes (``existing=overwrite`` deletes them; its log file is emptied).
 RUN_OUTPUTS = ("checkpoints/last.pt", "metrics.csv", "eval.json", "baselines.json")
 SHOWN_CONFLICTS = 5  # keys named in a resume conflict (after the config group choices)
+# Groups of the global package that name no key of their own, and the config node each one
+# sets: budget=<name> selects trainer=<name> (conf/budget/), so a resume compares it as that.
+GLOBAL_GROUPS = {"budget": "trainer"}
 
 
 def is_resumable(key: str) -> bool:
@@ -113,7 +116,10 @@ def resumed_config(
             elif now != then:
                 differ.append(f"{leaf}={_shown(now)} (the run was trained with {_shown(then)})")
         if differ and name in was_chosen and name in chosen and was_chosen[name] != chosen[name]:
-            choices.append((f"{name}={was_chosen[name]}", f"{name}={chosen[name]}"))
+            then = f"{name}={was_chosen[name]}"
+            if was_chosen[name] is None and name in GLOBAL_GROUPS:  # no budget=: its trainer=
+                then = f"{GLOBAL_GROUPS[name]}={was_chosen.get(GLOBAL_GROUPS[name])}"
+            choices.append((then, f"{name}={chosen[name]}"))
         keys += differ
     if choices or keys:
         raise CheckpointError(
@@ -150,13 +156,15 @@ def resumed_choices(checkpoint: dict[str, Any], chosen: Mapping[str, Any]) -> di
 
 
 def _touched(overrides: Iterable[str], groups: set[str]) -> list[tuple[str, str]]:
-    """``(name, dotted key)`` of each override: a key for itself, a group for its package."""
+    """``(name, dotted key)`` of each override: a key for itself, a group for its package (a
+    :data:`GLOBAL_GROUPS` group for the node it sets)."""
     keys = []
     for override in OverridesParser.create().parse_overrides(list(overrides)):
         name = override.key_or_group
         if name.startswith("hydra") or name == "resume":
             continue
-        keys.append((name, name.replace("/", ".") if name in groups else name))
+        key = name.replace("/", ".") if name in groups else name
+        keys.append((name, GLOBAL_GROUPS.get(name, key)))
     return keys
 
 
