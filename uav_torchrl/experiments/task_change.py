@@ -51,11 +51,13 @@ from uav_torchrl.experiments.common import (
 )
 from uav_torchrl.meta.adaptation import adaptation_curve
 from uav_torchrl.training.checkpoint import rng_state, save_checkpoint
+from uav_torchrl.training.logging import write_whole
 
 METHODS = ("mlcadrl", "tlcadrl", "cadrl", "cadrl_dr")
 QUIET = ["logger=none", "compare_baselines=false", "trainer.progress=false"]
 MARKS = (0, 10, 50, 200)  # episodes after the switch in the table (and the last one)
 RESULT = "task_change.json"  # a job's result, in its dir
+REFERENCES = {**BASELINE_NAMES, "planner": PLANNER_NAME}  # the simple policies a job plays
 
 
 def options(cfg: DictConfig) -> dict[str, Any]:
@@ -191,9 +193,7 @@ def run_job(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
               "curves": curves,
               "heuristics": heuristic_costs(seed, t["tasks"], bool(cfg.compare_planner)),
               "objective": curves[-1][-1][1]}  # fmt: skip
-    tmp = path.with_suffix(".json.tmp")  # whole or absent: a study launched again reads it
-    tmp.write_text(json.dumps(result, indent=1))
-    tmp.replace(path)
+    write_whole(path, json.dumps(result, indent=1))  # a study launched again reads it
     return result
 
 
@@ -215,7 +215,7 @@ def table(results: dict[int, dict], episodes: int, budgets: dict[str, str],
             mean, half = mean_ci([cost_at(r[method][1], mark) for r in results.values()])
             cells.append(f"{mean:.1f} ± {half:.1f}")
         lines.append(f"| {method} | {budgets[method]} | " + " | ".join(cells) + " |")
-    for label, name in {**BASELINE_NAMES, "planner": PLANNER_NAME}.items():
+    for label, name in REFERENCES.items():
         if not all(label in h for h in heuristics.values()):  # not played (or before it existed)
             continue
         mean, half = mean_ci([h[label][1] for h in heuristics.values()])
@@ -242,14 +242,13 @@ def figure(results: dict[int, dict], episodes: int, path: Path,
             ax.plot(x, mean, color=f"C{i}", lw=1.5, label=method if phase == 0 else None)
             ax.fill_between(x, [m - h for m, h in stats], [m + h for m, h in stats],
                             color=f"C{i}", alpha=0.2)  # fmt: skip
-    names = {**BASELINE_NAMES, "planner": PLANNER_NAME}
     for label, style in (("greedy", "--"), ("greedy_tuned", ":"), ("planner", "-.")):
         if not all(label in h for h in heuristics.values()):
             continue
         for phase in (0, 1):
             mean = mean_ci([h[label][phase] for h in heuristics.values()])[0]
             ax.hlines(mean, phase * episodes, (phase + 1) * episodes, colors="k", linestyles=style,
-                      lw=1, label=names[label] if phase == 0 else None)  # fmt: skip
+                      lw=1, label=REFERENCES[label] if phase == 0 else None)  # fmt: skip
     ax.axvline(episodes, color="k", ls=":", lw=1)
     ax.set_xlabel("episodes (16-SN task, then 12-SN task at new positions)")
     ax.set_ylabel("deterministic cost (20 evaluation episodes)")

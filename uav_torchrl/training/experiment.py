@@ -53,7 +53,7 @@ from uav_torchrl.training.collectors import (
     ray_worker_errors,
 )
 from uav_torchrl.training.evaluation import evaluation_report
-from uav_torchrl.training.logging import MetricsLogger, make_backend, read_rows
+from uav_torchrl.training.logging import MetricsLogger, make_backend, read_rows, write_whole
 from uav_torchrl.training.resume import ABSENT, RESUMABLE, checkpoint_path
 
 EPISODE_REWARD = "episode_reward"
@@ -449,9 +449,7 @@ class Experiment:
         env = env_cfg.to_dict() if env_cfg is not None else self._plain_config()["env"]
         report = evaluation_report(self.name, self.cfg.trainer.eval_episodes, stats, env)
         report.update({"checkpoint": str(self.ckpt_path), "frames": self.frames})
-        tmp = self.run_dir / "eval.json.tmp"  # whole or absent: existing= reads it
-        tmp.write_text(json.dumps(report, indent=2))
-        tmp.replace(self.run_dir / "eval.json")
+        write_whole(self.run_dir / "eval.json", json.dumps(report, indent=2))  # existing= reads it
         return report
 
     def _checkpoint(self) -> None:

@@ -114,6 +114,14 @@ class MetricsLogger:
             experiment.close()  # flushes the event file
 
 
+def write_whole(path: Path, text: str) -> None:
+    """Writes ``text`` to ``path`` whole or not at all (through ``<path>.tmp``): a reader, or a
+    run launched again, never sees a half-written file."""
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
 def read_rows(path: Path, up_to_iteration: int) -> list[dict[str, Any]]:
     """The rows of an existing ``metrics.csv`` up to ``up_to_iteration`` (numbers as floats,
     ``frames`` and ``iteration`` as ints, empty cells dropped)."""
