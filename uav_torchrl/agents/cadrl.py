@@ -13,13 +13,13 @@ from pathlib import Path
 from typing import Any
 
 import torch
-import torch.nn.functional as F
 from tensordict import TensorDictBase
 from torch import nn
 from torchrl.envs import EnvBase
 from torchrl.objectives import ClipPPOLoss, ValueEstimators
 
 from uav_torchrl.agents.base import Agent
+from uav_torchrl.agents.warm_start import run_warm_start
 from uav_torchrl.components import build
 from uav_torchrl.envs import TaskSampler, UAVDataCollectionEnv
 from uav_torchrl.envs import keys as K
@@ -34,8 +34,7 @@ from uav_torchrl.modules import (
     make_logits,
     make_trunk,
 )
-from uav_torchrl.objectives import TRPOLoss
-from uav_torchrl.objectives.functional import explained_variance
+from uav_torchrl.objectives import TRPOLoss, fit_critic
 from uav_torchrl.training.checkpoint import CheckpointError, load_checkpoint
 from uav_torchrl.training.resume import checkpoint_path
 
@@ -47,34 +46,6 @@ def _minibatches(n: int, size: int, device: torch.device) -> list[torch.Tensor]:
 
 def _normalized(advantage: torch.Tensor) -> torch.Tensor:
     return (advantage - advantage.mean()) / (advantage.std() + 1e-8)
-
-
-def fit_critic(net: nn.Module, optimizer: torch.optim.Optimizer, inputs: torch.Tensor,
-               target: torch.Tensor, epochs: int, minibatch_size: int,
-               coef: float = 1.0) -> dict[str, float]:  # fmt: skip
-    """Regresses ``net(inputs) [N, 1]`` on ``target [N, 1]``: ``epochs`` passes of Adam over
-    minibatches (paper: J = 64), one shuffle an epoch with the minibatches as its slices.
-    Returns ``loss/critic`` (the mean minibatch loss) and ``loss/explained_variance``.
-
-    The steps index plain tensors and call the network directly: the tensordict round trip
-    cost as much as the step's arithmetic at 64 rows."""
-    losses = []
-    for _ in range(epochs):
-        order = torch.randperm(inputs.shape[0], device=inputs.device)
-        shuffled = zip(inputs[order].split(minibatch_size), target[order].split(minibatch_size),
-                       strict=True)  # fmt: skip
-        for x, y in shuffled:
-            loss = coef * F.mse_loss(net(x), y)
-            optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            optimizer.step()
-            losses.append(loss.detach())
-    with torch.no_grad():
-        values = net(inputs)
-    return {
-        "loss/critic": torch.stack(losses).mean().item(),
-        "loss/explained_variance": float(explained_variance(values, target)),
-    }
 
 
 class TRPOUpdate:
@@ -266,7 +237,6 @@ class CADRL(Agent):
         if init_from:
             self._initialize_from(Path(init_from))
         if warm_start is not None:
-            from uav_torchrl.agents.warm_start import run_warm_start  # imports fit_critic
 
             def new_tasks() -> None:  # domain randomisation: every round plays new tasks
                 env.set_tasks(self.sampler.sample(env.num_envs))

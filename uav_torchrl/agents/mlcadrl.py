@@ -22,7 +22,8 @@ from torch import nn
 from torchrl.envs import EnvBase
 
 from uav_torchrl.agents.base import Agent
-from uav_torchrl.agents.cadrl import CADRL, fit_critic
+from uav_torchrl.agents.cadrl import CADRL
+from uav_torchrl.agents.warm_start import run_warm_start
 from uav_torchrl.components import build
 from uav_torchrl.envs import Task, TaskSampler, UAVDataCollectionEnv, UAVEnvConfig
 from uav_torchrl.envs import keys as K
@@ -36,6 +37,7 @@ from uav_torchrl.meta.adaptation import (
 )
 from uav_torchrl.meta.trpo import SKIPS
 from uav_torchrl.modules import as_critic, make_critic
+from uav_torchrl.objectives import fit_critic
 
 log = logging.getLogger(__name__)
 SKIP_WARNING = 0.05  # warn when a run skips more than this share of its outer steps
@@ -126,7 +128,6 @@ class MLCADRL(Agent):
         """The meta-policy (theta) cloned from the heuristic and the critic fitted to its returns
         (:class:`~uav_torchrl.agents.warm_start.HeuristicWarmStart`), each round of
         demonstrations on new training tasks; then the first meta-iteration's tasks."""
-        from uav_torchrl.agents.warm_start import run_warm_start  # imports CADRL's module
 
         def new_tasks() -> None:
             self.env.set_tasks(per_env(self.sampler.sample(self.n_tasks), self.trajectories))

@@ -17,13 +17,13 @@ import torch
 from tensordict import TensorDictBase
 from torch import Tensor, nn
 
-from uav_torchrl.agents.cadrl import fit_critic
 from uav_torchrl.agents.heuristics import greedy_module
 from uav_torchrl.agents.planner import MAX_PLANNER_SEED, TEACHER_SEED_OFFSET, LookaheadPlanner
 from uav_torchrl.envs import UAVDataCollectionEnv
 from uav_torchrl.envs import keys as K
 from uav_torchrl.errors import ConfigError, check_number, config_scope
 from uav_torchrl.modules.networks import ContinuousHead, PolicyNetwork
+from uav_torchrl.objectives import fit_critic
 from uav_torchrl.objectives.heads import head_log_probs, policy_heads
 
 # The heuristic's and the planner's options a warm start takes (the planner's base policy is

@@ -1,5 +1,6 @@
 """Losses of the learning agents: TRPO and its pure building blocks (SPEC 4)."""
 
+from uav_torchrl.objectives.critic import fit_critic
 from uav_torchrl.objectives.functional import (
     CGResult,
     GaussNewtonFisher,
@@ -27,6 +28,7 @@ __all__ = [
     "conjugate_gradient",
     "explained_variance",
     "fisher_vector_product",
+    "fit_critic",
     "flat_grad",
     "get_flat_params",
     "head_entropies",
