@@ -15,7 +15,7 @@ from hydra.utils import instantiate
 
 from tests.conftest import CONF_DIR
 from uav_torchrl.components import make_agent
-from uav_torchrl.errors import TrainingDivergedError
+from uav_torchrl.errors import ConfigError, TrainingDivergedError
 from uav_torchrl.training.checkpoint import CheckpointError
 from uav_torchrl.training.experiment import Experiment
 from uav_torchrl.training.logging import read_rows
@@ -72,6 +72,17 @@ def test_smoke_run_leaves_metrics_checkpoint_and_eval_json(tmp_path):
     saved = json.loads((run_dir / "eval.json").read_text())
     assert saved["policy"] == "cadrl" and saved["episodes"] == 4 == report["episodes"]
     assert {"cost", "avg_aoi", "avg_energy", "restoring_frac", "return"} <= set(saved["metrics"])
+
+
+def test_keep_checkpoints_keeps_the_named_iterations_beside_last_pt(tmp_path):
+    run(tmp_path, "trainer.checkpoint_interval=3", "trainer.keep_checkpoints=[2,3]").run()
+    kept = sorted(p.name for p in (tmp_path / "run" / "checkpoints").iterdir())
+    assert kept == ["iteration_000002.pt", "iteration_000003.pt", "last.pt"]
+    ckpt = torch.load(tmp_path / "run" / "checkpoints" / kept[0], weights_only=True)
+    last = torch.load(tmp_path / "run" / "checkpoints" / "last.pt", weights_only=True)
+    assert (ckpt["iteration"], ckpt["frames"], last["iteration"]) == (2, 2000, 4)
+    with pytest.raises(ConfigError, match=r"trainer.keep_checkpoints\[1\]=0 .*allowed an int"):
+        run(tmp_path, "trainer.keep_checkpoints=[2,0]", name="bad")
 
 
 def test_resume_gives_the_metrics_of_an_uninterrupted_run(tmp_path):

@@ -10,7 +10,7 @@ from uav_torchrl.agents.cadrl import CADRL, TRPOUpdate
 from uav_torchrl.envs import TaskSampler, UAVDataCollectionEnv, UAVEnvConfig
 from uav_torchrl.meta import MAML, Adaptation, MetaTRPO, TaskPolicy
 from uav_torchrl.meta.adaptation import per_env, phase_batch
-from uav_torchrl.meta.maml import flat, unflat
+from uav_torchrl.meta.maml import flat, leaves, unflat
 from uav_torchrl.objectives.functional import get_flat_params, set_flat_params
 from uav_torchrl.objectives.heads import head_kls
 
@@ -103,9 +103,39 @@ def test_task_policy_acts_with_each_tasks_parameters_in_one_call():
             for key in actor.dist_sample_keys:
                 torch.testing.assert_close(out[key][i * K : (i + 1) * K], one[key])
     sampled = policy(td.clone())
-    assert set(actor.log_prob_keys) <= set(sampled.keys(True, True))
+    assert set(actor.dist_sample_keys) <= set(sampled.keys(True, True))
+    assert not set(actor.log_prob_keys) & set(sampled.keys(True, True))  # nothing reads them
     with pytest.raises(ValueError, match="multiple of the 3 tasks"):
         policy(td[:4].clone())
+
+
+def test_the_compiled_forward_without_gradients_is_the_eager_one_up_to_rounding():
+    env, actor = setup()
+    maml = MAML(actor)
+    params = maml.expand(N_TASKS).apply(lambda p: p + 0.3 * torch.randn_like(p))
+    with torch.no_grad():
+        rollout = env.rollout(T, TaskPolicy(maml.task_actor, params), break_when_any_done=False)
+    td = rollout.reshape(N_TASKS, -1)
+    with torch.no_grad():
+        eager = maml.task_actor.dist_params(params, td)
+        maml.task_actor.compile_without_grad()
+        compiled = maml.task_actor.dist_params(params, td)
+        again = maml.task_actor.dist_params(maml.expand(N_TASKS), td)
+    reference = maml.task_actor._vmapped(
+        maml.expand(N_TASKS).to_dict(), td.select(*maml.task_actor.in_keys)
+    )
+    for key in eager["params"].keys(True, True):
+        torch.testing.assert_close(compiled["params", key], eager["params", key], rtol=1e-6,
+                                   atol=1e-6)  # fmt: skip
+        torch.testing.assert_close(again["params", key], reference["params", key], rtol=1e-6,
+                                   atol=1e-6)  # fmt: skip
+    # with gradients the forward stays eager (the inner step's double backward)
+    leaf = leaves(params)
+    loc = maml.task_actor.dist_params(leaf, td)["params", "move", "loc"]
+    weights = [v for k, v in leaf.items() if k.endswith("weight")]
+    first = torch.autograd.grad(loc.pow(2).sum(), weights, create_graph=True, allow_unused=True)
+    first = next(g for g in first if g is not None)
+    assert first.grad_fn is not None  # a compiled forward has no double backward
 
 
 def test_an_inner_step_lowers_the_inner_loss_and_leaves_theta_untouched():

@@ -49,6 +49,12 @@ class Agent(nn.Module):
         meta-batches, domain randomisation): it needs the envs in its own process."""
         return False
 
+    def compile_policy(self) -> bool:
+        """``trainer.compile_policy=true``, once before the collector is built: compiles what the
+        agent's collection runs and returns whether the collector should ``torch.compile``
+        :attr:`policy` itself (the default: yes)."""
+        return True
+
     def update(self, batch: TensorDictBase) -> dict[str, float] | None:
         """Consumes one collected batch ``[num_envs, frames_per_batch / num_envs]``; returns
         the iteration's metrics (``loss/...``, ``train/...``, ``time/...``) when the batch

@@ -149,6 +149,13 @@ class MLCADRL(Agent):
     def batches_per_iteration(self) -> int:
         return self.maml.inner_steps + 1
 
+    def compile_policy(self) -> bool:
+        """Compiles the tasks' vectorised forward for every call without gradients (sampling,
+        evaluation, the outer line search: ``TaskActor.compile_without_grad``); the collector
+        leaves the policy as it is (its sampling stays eager)."""
+        self.maml.task_actor.compile_without_grad()
+        return False
+
     @property
     def actor(self) -> nn.Module:
         """The meta-policy's actor (its parameters are ``theta``)."""

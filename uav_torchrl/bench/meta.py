@@ -44,7 +44,10 @@ def _agent(first_order: bool, tasks: int, trajectories: int, device: str) -> MLC
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
         cfg = compose("config", overrides=overrides)
     env = instantiate(cfg.env, batch_size=[cfg.trainer.num_envs], seed=0, device=device)
-    return make_agent(cfg.agent, env=env, device=device)
+    agent = make_agent(cfg.agent, env=env, device=device)
+    if cfg.trainer.compile_policy:  # as the trainer does (agent_budget/mlcadrl_default.yaml)
+        agent.compile_policy()
+    return agent
 
 
 def run(tasks: int = 15, trajectories: int = 5, repeats: int = 3, device: str = "cpu") -> dict:

@@ -47,6 +47,8 @@ class TaskActor:
     def __init__(self, actor: nn.Module, vectorize: bool = True) -> None:
         self.actor, self.vectorize = actor, vectorize
         self._module = _DistParams(actor)
+        self._vmapped = torch.vmap(self._call, in_dims=(0, 0))
+        self._without_grad = self._vmapped  # see compile_without_grad
         produced = {k if isinstance(k, str) else k[0] for k in actor.out_keys}
         self.in_keys: list[NestedKey] = [k for k in actor.in_keys if k not in produced]
         self.action_key = "action"
@@ -57,12 +59,22 @@ class TaskActor:
         params = {n: p for n, p in self._module.named_parameters() if p.requires_grad}
         return TensorDict(params, batch_size=[])
 
+    def compile_without_grad(self) -> None:
+        """``torch.compile`` the vectorised forward for the calls made without gradients
+        (sampling, evaluation, the outer step's line search): about twice as fast at the paper's
+        sizes; the same values up to the last bit of some outputs (Inductor fuses the bias
+        additions differently), so a run's trajectories differ from an eager run's, with the
+        effect on learning measured in docs/results.md. Each batch shape compiles once (10-20
+        s). The differentiable calls stay eager (double backward)."""
+        if self.vectorize:
+            self._without_grad = torch.compile(self._vmapped, dynamic=False)
+
     def dist_params(self, params: TensorDictBase, td: TensorDictBase) -> TensorDictBase:
         """The distribution parameters ``[I, M]`` of task ``i``'s parameters ``params[i]`` on
         its rows ``td[i]``; differentiable in ``params``."""
         inputs = td.select(*self.in_keys)
         if self.vectorize:
-            call = torch.vmap(self._call, in_dims=(0, 0))
+            call = self._vmapped if torch.is_grad_enabled() else self._without_grad
             return call(params.to_dict(), inputs)
         return torch.stack([self._call(params[i].to_dict(), inputs[i])
                             for i in range(td.batch_size[0])])  # fmt: skip
@@ -85,7 +97,9 @@ class TaskPolicy(TensorDictModuleBase):
     ``b // (B / I)`` and acts with that task's parameters; all tasks in one call per step.
 
     Samples by default and acts at each head's mode under ``ExplorationType.DETERMINISTIC``;
-    writes the action leaves and one ``<leaf>_log_prob`` per leaf, like the actor itself.
+    writes the action leaves. Not their log-probabilities: MLCADRL takes them from the per-task
+    parameters (the inner loss) and from the frozen policy before the outer step, never from
+    collection, and they cost a tenth of a step.
 
     Args:
         task_actor: the actor under per-task parameters.
@@ -97,7 +111,7 @@ class TaskPolicy(TensorDictModuleBase):
         self.task_actor = task_actor
         self.actor = task_actor.actor  # a submodule, so .to() and state follow it
         self.in_keys = list(task_actor.in_keys)
-        self.out_keys = [*task_actor.actor.dist_sample_keys, *task_actor.actor.log_prob_keys]
+        self.out_keys = list(task_actor.actor.dist_sample_keys)
         self._params = params
 
     def set_params(self, params: TensorDictBase) -> None:
@@ -118,5 +132,4 @@ class TaskPolicy(TensorDictModuleBase):
         rows = tensordict.select(*self.in_keys).reshape(tasks, n // tasks)
         dist = self.task_actor.dist(self._params, rows)
         sample = dist.sample() if sampling() else dist.deterministic_sample
-        out = sample.update(dist.log_prob(sample))
-        return tensordict.update(out.reshape(n))
+        return tensordict.update(sample.reshape(n))

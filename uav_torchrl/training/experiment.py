@@ -12,6 +12,7 @@ import functools
 import importlib.util
 import json
 import math
+import shutil
 import signal
 import time
 from collections.abc import Callable, Iterator
@@ -25,7 +26,7 @@ from omegaconf import DictConfig, OmegaConf
 from tensordict import TensorDict, TensorDictBase
 from torch import Tensor
 from torchrl.collectors import Collector
-from torchrl.envs import EnvBase, RewardSum, TransformedEnv
+from torchrl.envs import EnvBase
 from tqdm import tqdm
 
 from uav_torchrl.components import make_agent
@@ -54,9 +55,9 @@ from uav_torchrl.training.collectors import (
 )
 from uav_torchrl.training.evaluation import evaluation_report
 from uav_torchrl.training.logging import MetricsLogger, make_backend, read_rows, write_whole
-from uav_torchrl.training.resume import ABSENT, RESUMABLE, checkpoint_path
+from uav_torchrl.training.resume import ABSENT, RESUMABLE, checkpoint_path, kept_checkpoint
+from uav_torchrl.training.returns import EpisodeReturns
 
-EPISODE_REWARD = "episode_reward"
 # Diagnostics that are NaN by definition in some batches (a constant critic target).
 MAY_BE_NAN = {"loss/explained_variance"}
 # trainer.collector: one in-process collector, TorchRL's multi-process synchronous one, or its
@@ -66,16 +67,9 @@ WORKER_SEED_STRIDE = 1_000_003  # worker w's envs are seeded seed + (w + 1) * th
 
 
 def collection_env(env_cfg: DictConfig, num_envs: int, seed: int, device: str) -> EnvBase:
-    """A batched env of ``env_cfg`` with the running episode return (``episode_reward``), as
-    every collector steps it; a module-level function, so a worker process can build it."""
-    return with_episode_return(
-        instantiate(env_cfg, batch_size=[num_envs], seed=seed, device=device)
-    )
-
-
-def with_episode_return(env: EnvBase) -> EnvBase:
-    """``env`` with the running episode return (``episode_reward``) that the metrics read."""
-    return TransformedEnv(env, RewardSum(in_keys=[K.REWARD], out_keys=[EPISODE_REWARD]))
+    """A batched env of ``env_cfg``, as a worker process of a multi-process collector builds it
+    (a module-level function, so that it pickles)."""
+    return instantiate(env_cfg, batch_size=[num_envs], seed=seed, device=device)
 
 
 def fresh_networks(agent_cfg: DictConfig, checkpoint: dict | None) -> dict[str, Any]:
@@ -144,6 +138,8 @@ class Experiment:
             self.frames = self.agent.pretraining_frames
         self.run_dir.mkdir(parents=True, exist_ok=True)
         self._make_collector()
+        self._returns = EpisodeReturns(self.cfg.trainer.num_envs, self.cfg.device)
+        self._kept = set(self.cfg.trainer.get("keep_checkpoints") or [])
         try:
             if self._before_writing is not None:  # all is built: an earlier run may go now
                 self._before_writing()
@@ -171,6 +167,8 @@ class Experiment:
             )  # fmt: skip
         for name in ("stagger", "compile_policy", "progress", "eval_at_start"):
             check_bool(f"trainer.{name}", t.get(name, False))
+        for i, kept in enumerate(t.get("keep_checkpoints") or []):
+            check_number(f"trainer.keep_checkpoints[{i}]", kept, 1, integer=True)
         check_choice("trainer.collector", t.get("collector", "single"), COLLECTORS)
         if self.multi_process:
             check_number("trainer.workers", t.workers, 2, integer=True)
@@ -261,12 +259,13 @@ class Experiment:
         batches = max(-(-(t.total_frames - self.frames) // t.frames_per_batch), 1)
         per_iteration = self.agent.batches_per_iteration  # whole iterations after a warm start
         batches = -(-batches // per_iteration) * per_iteration
+        compiled = bool(t.get("compile_policy", False)) and self.agent.compile_policy()
         common = dict(frames_per_batch=t.frames_per_batch,
                       total_frames=batches * t.frames_per_batch, device=self.cfg.device,
                       auto_register_policy_transforms=False,
-                      compile_policy=True if t.get("compile_policy", False) else None)  # fmt: skip
+                      compile_policy=True if compiled else None)  # fmt: skip
         if not self.multi_process:
-            self.collector = Collector(with_episode_return(self.env), self.agent.policy, **common)
+            self.collector = Collector(self.env, self.agent.policy, track_traj_ids=False, **common)
             return
         seeds = [self.cfg.seed + (w + 1) * WORKER_SEED_STRIDE for w in range(t.workers)]
         factories = [functools.partial(collection_env, self.cfg.env, t.num_envs // t.workers,
@@ -316,6 +315,11 @@ class Experiment:
             if missing:
                 raise ValueError(f"the checkpoint's collector input lacks {missing}")
             current.update(saved.select(*keys).to(current.device))
+            running = checkpoint.get("episode_returns")
+            if running is None and "episode_reward" in saved:  # RewardSum's, before
+                running = saved.get("episode_reward")
+            if running is not None:
+                self._returns.load_state_dict(running)
         except (ValueError, RuntimeError) as err:
             raise CheckpointError(
                 f"{self.ckpt_path}: the in-flight episodes do not fit: {err}"
@@ -369,9 +373,11 @@ class Experiment:
         evaluate → log → checkpoint. Returns whether an iteration was completed."""
         t = self.cfg.trainer
         self.frames += batch.numel()
+        self._ended = self._returns.consume(batch)  # every batch: episodes span batches
         since_start = self.iteration - self._start_iteration
         if since_start < len(self._stagger):
             self.collector.reset(index=self._stagger[since_start])
+            self._returns.reset(self._stagger[since_start])
         tick = time.perf_counter()
         update = self.agent.update(batch)
         if self.multi_process:
@@ -393,7 +399,8 @@ class Experiment:
         shown = {k.split("/")[1]: f"{metrics[k]:.3g}" for k in ("train/return", "eval/cost")
                  if k in metrics}  # fmt: skip
         bar.set_postfix(shown)
-        if self.stopped_by is not None or self.iteration % t.checkpoint_interval == 0:
+        if (self.stopped_by is not None or self.iteration % t.checkpoint_interval == 0
+                or self.iteration in self._kept):  # fmt: skip
             self._checkpoint()
         return True
 
@@ -423,7 +430,7 @@ class Experiment:
         done = nxt.get(K.DONE).squeeze(-1)
         out = {"train/reward": nxt.get(K.REWARD).mean().item(), "train/episodes": float(done.sum())}
         if done.any():
-            ret = nxt.get(EPISODE_REWARD)[done].mean().item()
+            ret = self._ended.mean().item()
             out["train/return"] = ret
             if ("state", "aoi") in nxt.keys(True):
                 out["train/cost"] = -ret
@@ -465,7 +472,10 @@ class Experiment:
             payload["env_rng"] = self.env.get_rng_state()
             payload["env_state"] = self.env.get_state()  # the in-flight episodes
             payload["carrier"] = self.collector._carrier.to_dict()
+            payload["episode_returns"] = self._returns.state_dict()
         save_checkpoint(self.ckpt_path, payload)
+        if self.iteration in self._kept:  # a point of a budget curve (trainer.keep_checkpoints)
+            shutil.copyfile(self.ckpt_path, kept_checkpoint(self.run_dir, self.iteration))
         self._good_iteration = self.iteration
 
     @contextmanager

@@ -33,6 +33,7 @@ RESUMABLE = (
     "trainer.eval_at_start",
     "trainer.eval_interval",
     "trainer.checkpoint_interval",
+    "trainer.keep_checkpoints",
     "trainer.eval_episodes",
     "env.kernel",  # the same slot (floats may round differently)
     "trainer.compile_policy",  # the same policy (compiled sampling draws other random numbers)
@@ -41,6 +42,7 @@ RESUMABLE = (
 # The values of config keys added after a checkpoint was written, for resuming it.
 ABSENT = {
     "env.kernel": "torch",
+    "trainer.keep_checkpoints": [],
     "trainer.stagger": False,
     "trainer.collector": "single",
     "trainer.workers": 2,
@@ -75,6 +77,12 @@ def is_resumable(key: str) -> bool:
 def checkpoint_path(run_dir: Path) -> Path:
     """``RUN_DIR/checkpoints/last.pt`` (a path to a ``.pt`` file is taken as it is)."""
     return run_dir if run_dir.suffix == ".pt" else run_dir / "checkpoints" / "last.pt"
+
+
+def kept_checkpoint(run_dir: Path, iteration: int) -> Path:
+    """``RUN_DIR/checkpoints/iteration_<n>.pt``: the checkpoint of iteration ``n`` that
+    ``trainer.keep_checkpoints`` keeps besides ``last.pt`` (a run's budget curve)."""
+    return run_dir / "checkpoints" / f"iteration_{iteration:06d}.pt"
 
 
 def resumed_config(
@@ -248,7 +256,7 @@ def existing_action(run_dir: Path, existing: Any, total_frames: Any) -> str:
 def clear_run(run_dir: Path, log_file: Path, exp_name: str | None = None) -> None:
     """Deletes what an earlier run wrote into ``run_dir`` and empties ``log_file`` (the entry
     point's log, which Hydra has opened to append): its checkpoint, ``metrics.csv``,
-    ``eval.json``, ``baselines.json``, wandb's offline runs and the CSV and TensorBoard
+    ``eval.json``, ``baselines.json``, its kept checkpoints, wandb's offline runs and the CSV and TensorBoard
     loggers' folders of its name (``exp_name``, else the run dir's name). Other files stay, in
     those folders too, and a folder is removed only when that leaves it empty."""
     name = exp_name or run_dir.name
@@ -260,6 +268,7 @@ def clear_run(run_dir: Path, log_file: Path, exp_name: str | None = None) -> Non
         run_dir / "csv" / name,
         run_dir / "tensorboard" / name,
     ]
+    owned += sorted((run_dir / "checkpoints").glob("iteration_*.pt"))  # keep_checkpoints
     owned += sorted((run_dir / "wandb").glob("offline-run-*"))
     owned += [run_dir / "wandb" / n for n in ("latest-run", "debug.log", "debug-internal.log")]
     for path in owned:

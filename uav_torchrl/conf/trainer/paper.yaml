@@ -13,5 +13,6 @@ ray:                         # trainer.collector=ray only
 eval_interval: 50
 eval_episodes: 100
 checkpoint_interval: 50
+keep_checkpoints: []          # iterations whose checkpoint is also kept, as checkpoints/iteration_<n>.pt (e.g. [100, 300, 1000]: a budget curve from one run)
 progress: true
 eval_at_start: false          # also evaluate the policy before training (a row at frames 0)

@@ -13,5 +13,6 @@ ray:                         # trainer.collector=ray only
 eval_interval: 10            # iterations (20k frames) between deterministic evaluations
 eval_episodes: 20            # episodes per evaluation (the same episodes for every method of a study)
 checkpoint_interval: 10      # iterations between checkpoints (also on SIGINT/SIGTERM and at the end)
+keep_checkpoints: []          # iterations whose checkpoint is also kept, as checkpoints/iteration_<n>.pt (e.g. [100, 300, 1000]: a budget curve from one run)
 progress: false              # many jobs share a terminal
 eval_at_start: false          # also evaluate the policy before training (a row at frames 0)

@@ -13,5 +13,6 @@ ray:                         # trainer.collector=ray only
 eval_interval: 2
 eval_episodes: 4
 checkpoint_interval: 1
+keep_checkpoints: []          # iterations whose checkpoint is also kept, as checkpoints/iteration_<n>.pt (e.g. [100, 300, 1000]: a budget curve from one run)
 progress: false
 eval_at_start: false          # also evaluate the policy before training (a row at frames 0)
