@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 TEST_WORKERS ?= auto  # pytest-xdist processes for make test (auto: one per core; 0: in this process)
 
-.PHONY: install test test-slow lint format bench bench-meta train baselines figures clean
+.PHONY: install test test-slow lint format bench bench-meta bench-train train baselines figures clean
 
 $(STAMP): pyproject.toml Makefile
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -33,6 +33,9 @@ bench: install  ## env throughput vs a single-env numpy loop; updates docs/bench
 
 bench-meta: install  ## MLCADRL's meta-iteration at the paper's sizes; updates docs/benchmarks.md
 	$(PY) -m uav_torchrl.bench meta --json docs/bench_meta.json --write docs/benchmarks.md
+
+bench-train: install  ## every part of a CADRL iteration and MLCADRL's meta-iteration beside its plain-torch floor, one torch thread; updates docs/benchmarks.md
+	OMP_NUM_THREADS=1 $(PY) -m uav_torchrl.bench train --repeats 5 --json docs/bench_train.json --write docs/benchmarks.md
 
 train: install  ## the main job: CADRL warm-started from the AoI heuristic (agent=cadrl_warm), evaluated beside the AoI heuristics, the planner and random
 	$(PY) -m uav_torchrl.train agent=cadrl_warm

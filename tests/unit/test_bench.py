@@ -62,19 +62,58 @@ def test_meta_benchmark_section_says_which_targets_are_met(tmp_path):
     from uav_torchrl.bench import meta
 
     results = {
-        "sample_vectorized_s": 0.4, "sample_per_task_s": 3.0, "inner_s": 0.1, "outer_s": 2.5,
-        "critic_s": 0.7, "iteration_second_order_s": 3.5, "iteration_first_order_s": 1.0,
+        "sample_vectorized_s": 0.4, "sample_floor_s": 0.2, "sample_per_task_s": 3.0,
+        "inner_s": 0.1, "inner_floor_s": 0.12, "inner_passes": 1.0, "outer_s": 2.5,
+        "outer_math_s": 1.8, "outer_floor_s": 1.2, "outer_passes": 10.0, "critic_s": 0.7,
+        "critic_floor_s": 0.6, "iteration_second_order_s": 3.5, "iteration_first_order_s": 1.0,
+        "iteration_second_order_passes_time": 29.2, "iteration_first_order_passes_time": 8.3,
         "forward_backward_s": 0.12, "passes_second_order": 12.0, "passes_first_order": 6.0,
-        "vectorized_speedup": 7.5, "floor_s": 1.44, "floor_ratio": 2.43,
-        "floor_ratio_math": 1.4, "first_order_speedup": 3.5,
+        "vectorized_speedup": 7.5, "first_order_speedup": 3.5,
     }  # fmt: skip
     text = meta.markdown(results, "python -m uav_torchrl.bench meta", "a machine")
-    assert "vectorised sampling >= 5x per task: **met** (7.5x)" in text
-    assert "second order within 1.5x of passes x forward_backward: **NOT met** (2.43x" in text
-    assert "second order under 6 s: **met**" in text
-    assert "first order >= 3x faster than second order: **met** (3.50x)" in text
+    assert "vectorised sampling >= 5x per task: **met** (7.5x" in text
+    assert "second order within 18 passes' time: **NOT met** (3.50 s = 29.2 passes" in text
+    assert "first order >= 2x faster than second order: **met** (3.50x" in text
+    assert "| sampling a phase (one batched env, one vmap-ed call a step) | 0.400 s |" in text
+    assert "| 2.00x |" in text  # sampling against its floor
     path = tmp_path / "b.md"
     write_section(path, text, "meta", "MLCADRL meta-iteration")
     write_section(path, text.replace("a machine", "another"), "meta", "MLCADRL meta-iteration")
     assert path.read_text().count("<!-- bench:meta:start -->") == 1
     assert "another" in path.read_text() and "a machine" not in path.read_text()
+
+
+def test_the_collection_floor_steps_the_env_as_env_step_does():
+    """The floor of ``bench train`` runs the same slot: the same actions from the same random
+    state give the same observations and rewards as ``env.step``."""
+    import torch
+
+    from uav_torchrl.bench import floors
+    from uav_torchrl.envs import UAVDataCollectionEnv, UAVEnvConfig
+
+    config = UAVEnvConfig(n_sensors=4, horizon=6)
+    env = UAVDataCollectionEnv(config, batch_size=[3], seed=5, kernel="cpp")
+    twin = UAVDataCollectionEnv(config, batch_size=[3], seed=5, kernel="cpp")
+    td, _ = env.reset(), twin.reset()
+    torch.manual_seed(0)
+    actions = [env.full_action_spec.rand() for _ in range(8)]
+    script = iter((a[K.MOVE], a[K.SCHEDULE].reshape(-1, 1), a[K.OFFLOAD].reshape(-1, 1))
+                  for a in actions)  # fmt: skip
+    floor = floors.slot_loop(twin, lambda observation, mask: next(script), 8)
+    for t, action in enumerate(actions):
+        td = env.step(td.update(action))
+        nxt = td.get("next")
+        assert torch.equal(floor["observation"][:, t], nxt.get(K.OBSERVATION)), t
+        assert torch.equal(floor["reward"][:, t], nxt.get(K.REWARD)), t
+        td = env.reset() if nxt.get(K.DONE).all() else nxt
+
+
+def test_bench_train_times_every_part_beside_its_floor(tmp_path):
+    from uav_torchrl.bench import train
+
+    doc = tmp_path / "bench.md"
+    main(["train", "--settings", "smoke", "--repeats", "1", "--no-meta", "--write", str(doc)])
+    text = doc.read_text()
+    for part in train.PARTS:
+        assert f"| {part} |" in text, part
+    assert "trainer=smoke" in text and "<!-- bench:train:start -->" in text

@@ -1,8 +1,11 @@
 """``python -m uav_torchrl.bench env [--batch-sizes ...] [--kernels ...] [--seconds S]
-[--write FILE]`` or ``python -m uav_torchrl.bench meta [--json PATH] [--write FILE]``.
+[--write FILE]``, ``python -m uav_torchrl.bench meta [--json PATH] [--write FILE]`` or
+``python -m uav_torchrl.bench train [--settings ...] [--repeats N] [--json PATH] [--write FILE]``.
 
 ``env`` prints a markdown table of env-steps/s, ``meta`` MLCADRL's cost per meta-iteration
-(:mod:`uav_torchrl.bench.meta`); ``--write`` replaces the section between
+(:mod:`uav_torchrl.bench.meta`), ``train`` every part of a CADRL iteration beside its
+plain-torch floor and then ``meta`` (:mod:`uav_torchrl.bench.train`); ``--write`` replaces the
+section between
 ``<!-- bench:<what>:start -->`` and ``<!-- bench:<what>:end -->`` of FILE with it, ``--json``
 writes the measurements.
 """
@@ -20,6 +23,7 @@ from pathlib import Path
 import torch
 
 from uav_torchrl.bench import meta
+from uav_torchrl.bench import train as train_bench
 from uav_torchrl.bench.env_throughput import run
 from uav_torchrl.utils import tune_allocator
 
@@ -93,7 +97,7 @@ def write_section(path: Path, section: str, what: str = "env",
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="python -m uav_torchrl.bench")
-    parser.add_argument("what", choices=["env", "meta"], help="what to benchmark")
+    parser.add_argument("what", choices=["env", "meta", "train"], help="what to benchmark")
     parser.add_argument("--batch-sizes", type=int, nargs="+", default=[1, 64, 1024, 4096, 16384])
     parser.add_argument("--seconds", type=float, default=3.0, help="time per measurement")
     parser.add_argument("--device", default="cpu")
@@ -102,10 +106,16 @@ def main(argv: list[str] | None = None) -> None:
                         help="env kernels to measure (cpp only on --device cpu)")  # fmt: skip
     parser.add_argument("--write", type=Path, help="markdown file whose bench section to update")
     parser.add_argument("--json", type=Path, help="meta: write the measurements as JSON")
-    parser.add_argument("--repeats", type=int, default=3, help="meta: repeats (medians)")
+    parser.add_argument("--repeats", type=int, default=3, help="meta, train: repeats (medians)")
+    parser.add_argument("--settings", nargs="+", default=list(train_bench.SETTINGS),
+                        help="train: the trainer presets of CADRL's parts")  # fmt: skip
+    parser.add_argument("--no-meta", action="store_true", help="train: without MLCADRL's part")
     args = parser.parse_args(argv)
     tuned = tune_allocator()
     command = "python -m uav_torchrl.bench " + shlex.join(sys.argv[1:] if argv is None else argv)
+    if args.what == "train":
+        _train(args, command)
+        return
     if args.what == "meta":
         results = meta.run(repeats=args.repeats, device=args.device)
         section = meta.markdown(results, command, f"{date.today().isoformat()}, {machine()}")
@@ -123,6 +133,23 @@ def main(argv: list[str] | None = None) -> None:
     print(section)
     if args.write:
         write_section(args.write, section)
+
+
+def _train(args: argparse.Namespace, command: str) -> None:
+    """``bench train``: CADRL's parts per setting, then MLCADRL's meta-iteration."""
+    when = f"{date.today().isoformat()}, {machine()}"
+    results = {s: train_bench.cadrl_parts(s, args.repeats) for s in args.settings}
+    section = train_bench.markdown(results, command, when)
+    out: dict = {"cadrl": results}
+    if not args.no_meta:
+        out["mlcadrl"] = meta.run(repeats=args.repeats, device=args.device)
+        section += "\n\n**MLCADRL's meta-iteration** (the paper's sizes):\n\n"
+        section += meta.markdown(out["mlcadrl"], command, when)
+    print(section)
+    if args.json:
+        args.json.write_text(json.dumps(out, indent=2))
+    if args.write:
+        write_section(args.write, section, "train", "Training iteration: parts and floors")
 
 
 if __name__ == "__main__":

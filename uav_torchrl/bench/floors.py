@@ -22,6 +22,8 @@ from collections.abc import Callable
 
 import torch
 from torch import Tensor, nn
+from torch.func import functional_call
+from torch.optim.adam import adam
 
 from uav_torchrl.envs import UAVDataCollectionEnv, slot_kernel
 from uav_torchrl.objectives.critic import mlp_gradients
@@ -79,6 +81,27 @@ def mode_heads(
     return move, schedule, offload_logits.argmax(-1, keepdim=True)
 
 
+def task_act(maml, policy, env: UAVDataCollectionEnv) -> Act:
+    """The floor of MLCADRL's collection policy: the actor's network under each task's
+    parameters (``policy``'s, ``[I]``), ``vmap``-ed and compiled, on the observation tensor
+    ``[I K, D]``, its heads sampled by hand."""
+    network = maml.actor.module[0].module[0].module
+    prefix = "actor.module.0.module.0.module."
+    params = {k.removeprefix(prefix): v for k, v in policy._params.items()}
+    n_tasks = policy.num_tasks
+    call = torch.compile(torch.vmap(lambda p, o: functional_call(network, p, (o,))),
+                         dynamic=False)  # fmt: skip
+    bounds = env.full_action_spec_unbatched["action", "move"]
+
+    def act(observation, mask):
+        with torch.no_grad():
+            out = call(params, observation.reshape(n_tasks, -1, observation.shape[-1]))
+        loc, scale, schedule, offload = (o.reshape(observation.shape[0], -1) for o in out)
+        return sample_heads(loc, scale, schedule, offload, mask, bounds.low, bounds.high)
+
+    return act
+
+
 def gae_loop(critic: nn.Module, observation: Tensor, next_observation: Tensor, reward: Tensor,
              done: Tensor, gamma: float, lmbda: float) -> tuple[Tensor, Tensor]:  # fmt: skip
     """GAE advantages and value targets ``[B, T, 1]`` by the backward recursion, the critic
@@ -96,16 +119,22 @@ def gae_loop(critic: nn.Module, observation: Tensor, next_observation: Tensor, r
 
 
 def critic_steps(net: nn.Module, state: dict[str, list[Tensor]], inputs: Tensor, target: Tensor,
-                 minibatch_size: int, lr: float = 1e-3) -> None:  # fmt: skip
+                 minibatch_size: int, lr: float = 1e-3, fused: bool = True) -> None:  # fmt: skip
     """One epoch of Adam steps of an MLP critic over shuffled minibatches: the gradients written
-    out and one fused Adam call a step (``state``: ``exp_avg``, ``exp_avg_sq``, ``step`` lists,
-    see :func:`adam_state`)."""
+    out and one fused Adam call a step, or torch's functional per-tensor Adam (``fused=False``,
+    the arithmetic of ``torch.optim.Adam``'s default on the CPU); ``state``: ``exp_avg``,
+    ``exp_avg_sq``, ``step`` lists (:func:`adam_state`)."""
     layers, params = list(net), list(net.parameters())
     order = torch.randperm(inputs.shape[0])
     with torch.no_grad():
         for x, y in zip(inputs[order].split(minibatch_size), target[order].split(minibatch_size),
                         strict=True):  # fmt: skip
             _, grads = mlp_gradients(layers, x, y, 1.0)
+            if not fused:
+                adam(params, grads, state["exp_avg"], state["exp_avg_sq"], [], state["step"],
+                     foreach=False, amsgrad=False, beta1=0.9, beta2=0.999, lr=lr,
+                     weight_decay=0.0, eps=1e-8, maximize=False)  # fmt: skip
+                continue
             torch._foreach_add_(state["step"], 1)
             torch._fused_adam_(params, grads, state["exp_avg"], state["exp_avg_sq"], [],
                                state["step"], amsgrad=False, lr=lr, beta1=0.9, beta2=0.999,

@@ -14,13 +14,15 @@ from hydra import compose, initialize_config_dir
 from hydra.utils import instantiate
 
 from uav_torchrl.agents.mlcadrl import MLCADRL
+from uav_torchrl.bench import floors
 from uav_torchrl.cli import CONF_DIR
 from uav_torchrl.components import make_agent
 from uav_torchrl.envs import UAVDataCollectionEnv
 from uav_torchrl.meta.adaptation import per_env
 
-TARGETS = {"vectorized_speedup": 5.0, "floor_ratio": 1.5, "second_order_s": 6.0,
-           "first_order_speedup": 3.0}  # fmt: skip
+# issue 29: a meta-iteration within 18 forward+backward passes' time, first order >= 2x faster
+TARGETS = {"vectorized_speedup": 5.0, "passes_time": 18.0, "first_order_speedup": 2.0,
+           "part_ratio": 1.3}  # fmt: skip
 
 
 def _median(fn: Callable[[], object], repeats: int) -> float:
@@ -75,16 +77,22 @@ def run(tasks: int = 15, trajectories: int = 5, repeats: int = 3, device: str = 
         out[f"passes_{name}"] = passes
         if not first_order:
             out["critic_s"] = statistics.median(critic)
+            out["critic_floor_s"] = _critic_floor(agent, repeats)
             out.update(_parts(agent, repeats))
     out["sample_per_task_s"] = _per_task_sampling(agent, repeats)
-    out["forward_backward_s"] = _forward_backward(agent, repeats)
+    out["forward_backward_s"] = fb = _forward_backward(agent, repeats)
     out["vectorized_speedup"] = out["sample_per_task_s"] / out["sample_vectorized_s"]
-    out["floor_s"] = out["passes_second_order"] * out["forward_backward_s"]
+    out["floor_s"] = out["passes_second_order"] * fb
     out["floor_ratio"] = out["iteration_second_order_s"] / out["floor_s"]
+    for order in ("second_order", "first_order"):  # the iteration in passes' time
+        out[f"iteration_{order}_passes_time"] = out[f"iteration_{order}_s"] / fb
     # the actor's gradient math alone: the iteration less its sampling and the critic's fit
     math_s = out["iteration_second_order_s"] - 2 * out["sample_vectorized_s"] - out["critic_s"]
     out["floor_ratio_math"] = math_s / out["floor_s"]
     out["first_order_speedup"] = out["iteration_second_order_s"] / out["iteration_first_order_s"]
+    out["inner_floor_s"] = out["inner_passes"] * fb
+    out["outer_floor_s"] = out["outer_passes"] * fb
+    out["outer_math_s"] = out["outer_s"] - out["critic_s"]  # update() also fits the critic
     return out
 
 
@@ -113,22 +121,46 @@ def _parts(agent: MLCADRL, repeats: int) -> dict[str, float]:
             return env.rollout(horizon, agent.policy, break_when_any_done=False)
 
     pre = sample()
-    out = {"sample_vectorized_s": _median(sample, repeats)}
+    act = floors.task_act(agent.maml, agent.policy, env)
+    floors.slot_loop(env, act, 2)  # compiles the floor's network
+    out = {
+        "sample_vectorized_s": _median(sample, repeats),
+        "sample_floor_s": _median(lambda: floors.slot_loop(env, act, horizon), repeats),
+    }
 
     def inner() -> None:
         agent._start_iteration()
         agent.update(pre)
 
+    before = agent.maml.passes
     out["inner_s"] = _median(inner, repeats)
+    out["inner_passes"] = (agent.maml.passes - before) / repeats
     post = sample()
-    times = []
+    times, passes = [], []
     for _ in range(repeats):
         inner()
-        start = time.perf_counter()
+        start, before = time.perf_counter(), agent.maml.passes
         agent.update(post)
         times.append(time.perf_counter() - start)
-    out["outer_s"] = statistics.median(times)
+        passes.append(agent.maml.passes - before)
+    out["outer_s"], out["outer_passes"] = statistics.median(times), statistics.median(passes)
     return out
+
+
+def _critic_floor(agent: MLCADRL, repeats: int) -> float:
+    """The critic's regression of a meta-iteration (both phases' rows, ``critic_epochs``) with
+    the gradients written out and the same (plain, per-tensor) Adam arithmetic."""
+    net = agent.critic.module
+    rows = 2 * agent.env.num_envs * agent.env.max_episode_steps
+    inputs = torch.randn(rows, agent.env.observation_spec["observation"].shape[-1])
+    target = torch.randn(rows, 1)
+    state = floors.adam_state(net)
+
+    def fit() -> None:
+        for _ in range(agent.critic_epochs):
+            floors.critic_steps(net, state, inputs, target, agent.minibatch_size, fused=False)
+
+    return _median(fit, repeats)
 
 
 def _per_task_sampling(agent: MLCADRL, repeats: int) -> float:
@@ -174,39 +206,43 @@ def _forward_backward(agent: MLCADRL, repeats: int) -> float:
 def markdown(results: dict, command: str, machine: str) -> str:
     """The benchmarks.md section of a :func:`run`."""
     r, t = results, TARGETS
+    fb = r["forward_backward_s"]
+
+    def row(what: str, part: float, floor: float, how: str) -> str:
+        return f"| {what} | {part:.3f} s | {floor:.3f} s ({how}) | {part / floor:.2f}x |"
+
     rows = [
-        ("sampling a phase, vectorised (one batched env, one vmap-ed call a step)",
-         f"{r['sample_vectorized_s']:.3f} s"),
-        ("sampling a phase, per task (15 envs of 5, the actor per task)",
-         f"{r['sample_per_task_s']:.3f} s"),
-        ("inner step (baseline fit, GAE, vmapped inner gradients with their graph)",
-         f"{r['inner_s']:.3f} s"),
-        ("outer step, second order (meta-gradient, CG 10, line search; with the critic's fit)",
-         f"{r['outer_s']:.3f} s"),
-        ("the critic's regression in it (3 epochs of minibatches of 64 over 15000 rows)",
-         f"{r['critic_s']:.3f} s"),
-        ("meta-iteration, second order", f"{r['iteration_second_order_s']:.3f} s"),
-        ("meta-iteration, first order", f"{r['iteration_first_order_s']:.3f} s"),
-        ("forward+backward of the actor on a phase's samples",
-         f"{r['forward_backward_s']:.3f} s"),
-        ("passes per meta-iteration, second order / first order",
-         f"{r['passes_second_order']:.1f} / {r['passes_first_order']:.1f}"),
+        row("sampling a phase (one batched env, one vmap-ed call a step)",
+            r["sample_vectorized_s"], r["sample_floor_s"],
+            "the C++ slot, the network vmap-ed on tensors, heads sampled by hand"),
+        row("inner step (GAE, vmap-ed inner gradients with their graph)", r["inner_s"],
+            r["inner_floor_s"], f"{r['inner_passes']:.1f} passes"),
+        row("outer step, second order (meta-gradient, CG, line search)", r["outer_math_s"],
+            r["outer_floor_s"], f"{r['outer_passes']:.1f} passes"),
+        row("the critic's regression (both phases' rows, 3 epochs of 64-row Adam steps)",
+            r["critic_s"], r["critic_floor_s"], "gradients written out, the same Adam"),
     ]  # fmt: skip
     verdicts = [
         ("vectorised sampling >= 5x per task", r["vectorized_speedup"] >= t["vectorized_speedup"],
-         f"{r['vectorized_speedup']:.1f}x"),
-        ("second order within 1.5x of passes x forward_backward",
-         r["floor_ratio"] <= t["floor_ratio"],
-         f"{r['floor_ratio']:.2f}x of {r['floor_s']:.2f} s; without the two phases' sampling "
-         f"and the critic's fit {r['floor_ratio_math']:.2f}x"),
-        ("second order under 6 s", r["iteration_second_order_s"] < t["second_order_s"],
-         f"{r['iteration_second_order_s']:.2f} s"),
-        ("first order >= 3x faster than second order",
+         f"{r['vectorized_speedup']:.1f}x ({r['sample_per_task_s']:.3f} s per task)"),
+        (f"second order within {t['passes_time']:g} passes' time",
+         r["iteration_second_order_passes_time"] <= t["passes_time"],
+         f"{r['iteration_second_order_s']:.2f} s = "
+         f"{r['iteration_second_order_passes_time']:.1f} passes of {fb:.3f} s; "
+         f"{r['passes_second_order']:.1f} passes counted"),
+        (f"first order >= {t['first_order_speedup']:g}x faster than second order",
          r["first_order_speedup"] >= t["first_order_speedup"],
-         f"{r['first_order_speedup']:.2f}x"),
+         f"{r['first_order_speedup']:.2f}x ({r['iteration_first_order_s']:.2f} s = "
+         f"{r['iteration_first_order_passes_time']:.1f} passes; "
+         f"{r['passes_first_order']:.1f} counted)"),
     ]  # fmt: skip
-    lines = [f"Measured on {machine}.", "", f"Command: `{command}`", "", "| what | time |",
-             "|---|---:|", *[f"| {a} | {b} |" for a, b in rows], "", "Targets:"]  # fmt: skip
+    lines = [
+        f"Measured on {machine}.", "", f"Command: `{command}`", "",
+        f"One pass: a forward+backward of the actor on a phase's samples, {fb:.3f} s.", "",
+        "| part | time | floor | ratio |", "|---|---:|---:|---:|", *rows, "",
+        f"Meta-iteration: second order {r['iteration_second_order_s']:.3f} s, first order "
+        f"{r['iteration_first_order_s']:.3f} s.", "", "Targets:",
+    ]  # fmt: skip
     lines += [
         f"- {name}: **{'met' if ok else 'NOT met'}** ({value})" for name, ok, value in verdicts
     ]

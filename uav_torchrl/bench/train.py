@@ -56,6 +56,48 @@ def ratio(part_s: float, floor_s: float, **extra: float) -> dict[str, float]:
     return {"part_s": part_s, "floor_s": floor_s, "ratio": part_s / floor_s, **extra}
 
 
+PARTS = (
+    "collection",
+    "env.step (random actions)",
+    "value estimation (GAE)",
+    "actor step (TRPO)",
+    "Fisher set-up (one problem)",
+    "critic regression",
+    "evaluation",
+    "checkpoint",
+)
+FLOORS = {
+    "collection": "the C++ slot with the compiled network on tensors, heads sampled by hand",
+    "env.step (random actions)": "the C++ slot and its random draws",
+    "value estimation (GAE)": "the critic on the two observation tensors, the recursion",
+    "actor step (TRPO)": "its passes: gradient, Fisher set-up, CG products, line search",
+    "Fisher set-up (one problem)": "one forward+backward of the Fisher rows",
+    "critic regression": "gradients written out, one fused Adam call a step",
+    "evaluation": "the C++ slot with the network on tensors at its modes",
+    "checkpoint": "torch.save of the same payload",
+}
+
+
+def markdown(results: dict[str, dict], command: str, machine: str) -> str:
+    """The CADRL tables (one per setting) of :func:`cadrl_parts` results."""
+    lines = [f"Measured on {machine}.", "", f"Command: `{command}`", ""]
+    for setting, parts in results.items():
+        p = parts["_pass"]
+        lines += [
+            f"**`trainer={setting}`** (one pass: a forward+backward of the actor on the "
+            f"batch's {p['rows']:.0f} rows, {p['batch_s']:.3f} s; on the "
+            f"{p['fisher_rows']:.0f} Fisher rows, {p['fisher_rows_s']:.3f} s):", "",
+            "| part | time | floor | ratio |", "|---|---:|---:|---:|",
+        ]  # fmt: skip
+        for name in PARTS:
+            r = parts[name]
+            mark = "" if r["ratio"] <= TARGET else " (above 1.3x)"
+            lines.append(f"| {name} | {1000 * r['part_s']:.1f} ms | {1000 * r['floor_s']:.1f} ms"
+                         f" ({FLOORS[name]}) | {r['ratio']:.2f}x{mark} |")  # fmt: skip
+        lines.append("")
+    return "\n".join(lines).rstrip()
+
+
 def _experiment(setting: str, run_dir: Path) -> Experiment:
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
         cfg = compose("config", overrides=[f"trainer={setting}", "logger=none",
@@ -63,11 +105,11 @@ def _experiment(setting: str, run_dir: Path) -> Experiment:
     return Experiment(cfg, run_dir, name="cadrl")
 
 
-def _act(actor, env, deterministic: bool = False) -> floors.Act:
-    """The floor's policy: the actor's network on tensors, its heads sampled by hand (compiled,
-    as the collector's policy), or at their modes (eager, as the evaluation's)."""
+def _act(actor, env, deterministic: bool = False, compiled: bool = False) -> floors.Act:
+    """The floor's policy: the actor's network on tensors (compiled when the collector's policy
+    is), its heads sampled by hand, or at their modes."""
     network = _network(actor)
-    network = network if deterministic else torch.compile(network, dynamic=False)
+    network = torch.compile(network, dynamic=False) if compiled else network
     bounds = env.full_action_spec_unbatched[K.MOVE]
     low, high = bounds.low, bounds.high
 
@@ -113,7 +155,7 @@ def _cadrl_parts(exp: Experiment, repeats: int) -> dict[str, dict]:
     batches = iter(exp.collector)
     batch = next(batches)  # compiles the collector's policy
     steps = batch.shape[1]
-    act = _act(agent.actor, env)
+    act = _act(agent.actor, env, compiled=bool(exp.cfg.trainer.compile_policy))
     floors.slot_loop(env, act, 2)  # compiles the floor's network
     with torch.no_grad():
         loss.value_estimator(batch)

@@ -255,10 +255,10 @@ def existing_action(run_dir: Path, existing: Any, total_frames: Any) -> str:
 
 def clear_run(run_dir: Path, log_file: Path, exp_name: str | None = None) -> None:
     """Deletes what an earlier run wrote into ``run_dir`` and empties ``log_file`` (the entry
-    point's log, which Hydra has opened to append): its checkpoint, ``metrics.csv``,
-    ``eval.json``, ``baselines.json``, its kept checkpoints, wandb's offline runs and the CSV and TensorBoard
-    loggers' folders of its name (``exp_name``, else the run dir's name). Other files stay, in
-    those folders too, and a folder is removed only when that leaves it empty."""
+    point's log, which Hydra has opened to append): its checkpoints (``last.pt`` and the kept
+    ones), ``metrics.csv``, ``eval.json``, ``baselines.json``, wandb's offline runs and the CSV
+    and TensorBoard loggers' folders of its name (``exp_name``, else the run dir's name). Other
+    files stay, in those folders too, and a folder is removed only when that leaves it empty."""
     name = exp_name or run_dir.name
     owned = [run_dir / n for n in RUN_OUTPUTS]
     owned += [
