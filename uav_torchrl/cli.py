@@ -39,14 +39,7 @@ from typing import Any, NoReturn
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 
-from uav_torchrl.errors import (
-    EXIT_BAD_INPUT,
-    EXIT_DIVERGED,
-    ConfigError,
-    TrainingDivergedError,
-    check_number,
-    user_error,
-)
+from uav_torchrl.errors import EXIT_BAD_INPUT, ConfigError, check_number, exit_status, user_error
 
 CONF_DIR = Path(__file__).resolve().parent / "conf"
 log = logging.getLogger("uav_torchrl")
@@ -216,10 +209,11 @@ def entry_point(main: Callable[[DictConfig], Any]) -> Callable[[DictConfig], Any
     """Wraps a Hydra task function: the keys every entry point has (``seed``, ``device``) are
     checked first, and an error the user can fix (a config value, a checkpoint, a run dir:
     ``ValueError`` and its kin, see :func:`uav_torchrl.errors.user_error`) prints one line on
-    stderr and exits with ``EXIT_BAD_INPUT`` (``EXIT_DIVERGED`` for a run that turned
-    non-finite); ``HYDRA_FULL_ERROR=1`` raises it with its traceback instead. A run dir that
-    this failed start made (nothing but Hydra's files and empty logger folders) is removed; one
-    that was there before stays. Other errors are Hydra's (a traceback, exit 1)."""
+    stderr and exits with its status (:func:`uav_torchrl.errors.exit_status`: 2 for bad input,
+    3 for a run that turned non-finite, 4 for a collector's worker that died);
+    ``HYDRA_FULL_ERROR=1`` raises it with its traceback instead. A run dir that this failed
+    start made (nothing but Hydra's files and empty logger folders) is removed; one that was
+    there before stays. Other errors are Hydra's (a traceback, exit 1)."""
 
     @functools.wraps(main)
     def wrapper(cfg: DictConfig) -> Any:
@@ -234,7 +228,7 @@ def entry_point(main: Callable[[DictConfig], Any]) -> Callable[[DictConfig], Any
                 raise
             if made is not None:
                 _remove_if_empty(made)
-            _exit(found, EXIT_DIVERGED if isinstance(found, TrainingDivergedError) else None)
+            _exit(found, exit_status(found))
 
     return wrapper
 

@@ -16,6 +16,7 @@ from typing import Any
 EXIT_OK = 0
 EXIT_BAD_INPUT = 2  # a config value, an override, a checkpoint or a run dir: one line says which
 EXIT_DIVERGED = 3  # training turned non-finite; the last good checkpoint is kept
+EXIT_WORKER_LOST = 4  # a collector's worker died (killed, out of memory, node lost): checkpointed
 EXIT_SIGNAL_BASE = 128  # + the signal number (130 SIGINT, 143 SIGTERM): stopped, resumable
 
 
@@ -57,13 +58,28 @@ class TrainingDivergedError(RuntimeError):
     """The policy's parameters or a loss turned NaN or infinite during training."""
 
 
+class WorkerLostError(RuntimeError):
+    """A worker of a multi-process collector died mid-run (killed, out of memory, its node
+    lost); the run stopped with a checkpoint of its last complete iteration."""
+
+
+def exit_status(err: BaseException) -> int:
+    """The entry points' exit status of an error :func:`user_error` found."""
+    if isinstance(err, TrainingDivergedError):
+        return EXIT_DIVERGED
+    if isinstance(err, WorkerLostError):
+        return EXIT_WORKER_LOST
+    return EXIT_BAD_INPUT
+
+
 def user_error(err: BaseException) -> BaseException | None:
     """The error a user can fix behind ``err`` (a :class:`ConfigError`, another
     ``ValueError``, a missing file), looking through the wrappers Hydra's ``instantiate`` adds;
     None for anything else (a bug, whose traceback matters)."""
     seen: BaseException | None = err
     while seen is not None:
-        if isinstance(seen, ValueError | FileNotFoundError | TrainingDivergedError):
+        if isinstance(seen, ValueError | FileNotFoundError | TrainingDivergedError
+                      | WorkerLostError):  # fmt: skip
             return seen
         if type(seen).__name__ != "InstantiationException":
             return None

@@ -166,3 +166,34 @@ def test_without_ray_installed_the_ray_collector_is_an_error_naming_the_extra(
         ConfigError, match=r"trainer\.collector='ray' needs the ray package.*\[ray\]"
     ):
         Experiment(cfg, tmp_path / "run", name="cadrl")
+
+
+def test_a_ray_worker_killed_mid_run_stops_the_run_at_once_with_a_checkpoint(tmp_path):
+    """A worker lost on a cluster (SIGKILL here): the run checkpoints its last complete iteration
+    and exits 4 with the resume command within seconds, not after the weight sync's time-out;
+    the resume finishes it."""
+    args = [sys.executable, "-m", "uav_torchrl.train", *RAY, *NETS, "compare_baselines=false"]
+    proc = subprocess.Popen([*args, "trainer.total_frames=400000", "hydra.run.dir=run"],
+                            cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            start_new_session=True)  # fmt: skip
+    ckpt = tmp_path / "run" / "checkpoints" / "last.pt"
+    deadline = time.time() + 300
+    while not ckpt.exists() and time.time() < deadline:
+        time.sleep(0.2)
+    workers = subprocess.run(["pgrep", "-s", str(proc.pid), "-f", "ray::RayWorker"],
+                             capture_output=True, text=True).stdout.split()  # fmt: skip
+    assert workers, "no Ray worker found"
+    os.kill(int(workers[0]), signal.SIGKILL)
+    killed = time.time()
+    out = proc.communicate(timeout=240)[0].decode()
+    assert proc.returncode == 4, out[-3000:]
+    assert time.time() - killed < 60, "the run waited for a time-out"
+    line = next(ln for ln in out.splitlines() if ln.startswith("error: "))
+    assert "trainer.collector=ray" in line and "resume=" in line and "checkpoint" in line
+    frames = torch.load(ckpt, weights_only=False)["frames"]
+    assert f"({frames} frames)" in line
+    done = subprocess.run([*args, "resume=run", f"trainer.total_frames={frames + 1000}"],
+                          cwd=tmp_path, capture_output=True, text=True, timeout=600)  # fmt: skip
+    assert done.returncode == 0, done.stderr[-3000:]
+    report = json.loads((tmp_path / "run" / "eval.json").read_text())
+    assert report["frames"] == frames + 1000

@@ -44,7 +44,8 @@ hydra:
         python -m uav_torchrl.train -m seed=0,1,2                 # a Hydra multirun
     footer: |
       Exit status: 0 done, 2 bad input (one line says which), 3 training turned non-finite,
-      128 + signal (130 SIGINT, 143 SIGTERM) stopped and checkpointed: resume=RUN_DIR continues it.
+      4 a collector's worker died, 128 + signal (130 SIGINT, 143 SIGTERM) stopped; after 4 and
+      128 + signal the run is checkpointed: resume=RUN_DIR continues it.
       Use --hydra-help for Hydra's own options.
     template: |
       ${hydra.help.header}

@@ -24,7 +24,7 @@ from tensordict import TensorDictBase
 from torchrl.collectors import BaseCollector, Collector, MultiSyncCollector
 from torchrl.envs import EnvBase
 
-from uav_torchrl.errors import ConfigError, user_error
+from uav_torchrl.errors import ConfigError, WorkerLostError, user_error
 
 RAY_WORKER_FAILED = "trainer.collector=ray: worker {} failed"  # + ": <its error type>: <message>"
 
@@ -139,6 +139,18 @@ def ray_collector(factories: list[Callable[[], EnvBase]], policy: torch.nn.Modul
     return collector
 
 
+def check_workers_alive(collector: BaseCollector, timeout: float = 30.0) -> None:
+    """Asks every Ray worker of ``collector`` for a sign of life (a no-op call, answered at
+    once): a worker that died is a Ray error here (one line through :func:`ray_worker_errors`),
+    before the weight sync would wait on it for a minute. Other collectors pass."""
+    workers = getattr(collector, "remote_collectors", None)
+    if not workers:
+        return
+    import ray
+
+    ray.get([w.__ray_ready__.remote() for w in workers], timeout=timeout)
+
+
 @contextmanager
 def ray_worker_errors(stopping: Callable[[], bool] = lambda: False) -> Iterator[None]:
     """Raises the error of a failed Ray worker as one line that names the worker and its own
@@ -162,5 +174,9 @@ def ray_worker_errors(stopping: Callable[[], bool] = lambda: False) -> Iterator[
         failed = re.escape(RAY_WORKER_FAILED).replace(r"\{\}", r"\d+")
         found = re.search(rf"(ValueError|RuntimeError): ({failed}: .*)", text)
         if found is None:  # a worker that died (killed, out of memory): Ray's first line
-            raise RuntimeError(f"trainer.collector=ray: {text.strip().splitlines()[0]}") from None
+            first = text.strip().splitlines()[0]
+            died = isinstance(err, ray.exceptions.RayActorError)
+            raise (WorkerLostError if died else RuntimeError)(
+                f"trainer.collector=ray: {first}"
+            ) from None
         raise (ValueError if found[1] == "ValueError" else RuntimeError)(found[2]) from None

@@ -35,6 +35,7 @@ from uav_torchrl.envs import keys as K
 from uav_torchrl.errors import (
     ConfigError,
     TrainingDivergedError,
+    WorkerLostError,
     check_bool,
     check_choice,
     check_number,
@@ -49,6 +50,7 @@ from uav_torchrl.training.checkpoint import (
     set_rng_state,
 )
 from uav_torchrl.training.collectors import (
+    check_workers_alive,
     multi_sync_collector,
     ray_collector,
     ray_worker_errors,
@@ -333,7 +335,9 @@ class Experiment:
         """Trains until ``trainer.total_frames``, then evaluates, writes ``eval.json`` and returns
         that report. A stop signal ends the run after the current iteration with a checkpoint
         and returns None (:attr:`stopped_by` is the signal); a non-finite policy or loss raises
-        :class:`~uav_torchrl.errors.TrainingDivergedError`, keeping the last good checkpoint."""
+        :class:`~uav_torchrl.errors.TrainingDivergedError`, keeping the last good checkpoint; a
+        collector's worker that died raises :class:`~uav_torchrl.errors.WorkerLostError` after a
+        checkpoint of the last complete iteration."""
         t = self.cfg.trainer
         bar = tqdm(total=t.total_frames, initial=self.frames, disable=not t.get("progress", True),
                    unit="frames", dynamic_ncols=True)  # fmt: skip
@@ -357,6 +361,13 @@ class Experiment:
             if self._good_iteration != self.iteration:
                 self._checkpoint()
             return None if self.stopped_by is not None else self._final_report()
+        except WorkerLostError as err:  # the iterations done are kept; new workers resume it
+            if self._good_iteration != self.iteration:
+                self._checkpoint()
+            raise WorkerLostError(
+                f"{err}; the run stopped with a checkpoint of iteration {self.iteration} "
+                f"({self.frames} frames): resume={self.run_dir} continues it with new workers"
+            ) from None
         finally:
             bar.close()
             self.collector.shutdown()
@@ -380,11 +391,10 @@ class Experiment:
             self._returns.reset(self._stagger[since_start])
         tick = time.perf_counter()
         update = self.agent.update(batch)
-        if self.multi_process:
-            self.collector.update_policy_weights_()
         self._time["update"] += time.perf_counter() - tick
         bar.update(batch.numel())
         if update is None:  # the agent needs more batches for this iteration
+            self._sync_workers()
             return False
         self.iteration += 1
         metrics = {**self._train_metrics(batch), **update}
@@ -402,7 +412,18 @@ class Experiment:
         if (self.stopped_by is not None or self.iteration % t.checkpoint_interval == 0
                 or self.iteration in self._kept):  # fmt: skip
             self._checkpoint()
+        self._sync_workers()
         return True
+
+    def _sync_workers(self) -> None:
+        """A multi-process collector's workers get the policy's new weights (and exploration
+        state) before they collect again; a Ray worker that died is found first, at once
+        (:func:`check_workers_alive`), rather than by the weight sync's time-out."""
+        if self.multi_process:
+            tick = time.perf_counter()
+            check_workers_alive(self.collector)
+            self.collector.update_policy_weights_()
+            self._time["update"] += time.perf_counter() - tick
 
     def _check_finite(self, metrics: dict[str, float]) -> None:
         """Stops the run before anything of a non-finite update is logged or checkpointed."""
