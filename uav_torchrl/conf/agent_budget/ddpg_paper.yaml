@@ -1,0 +1,4 @@
+# @package _global_
+# ddpg at trainer=paper: the off-policy paper budget (1M frames).
+defaults:
+  - offpolicy_paper
