@@ -107,7 +107,11 @@ class MLCADRL(Agent):
         check_number("critic_lr", critic_lr, 0.0, low_open=True, high_open=True)
         check_number("critic_epochs", critic_epochs, 1, integer=True)
         check_number("minibatch_size", minibatch_size, 1, integer=True)
-        self.critic_optimizer = torch.optim.Adam(self.critic.parameters(), lr=critic_lr)
+        # fused, as CADRL's: one kernel a step instead of a dozen per tensor (700 steps an
+        # iteration); it rounds differently from the per-tensor Adam (docs/results.md measures it)
+        fused = next(self.critic.parameters()).device.type in ("cpu", "cuda")
+        self.critic_optimizer = torch.optim.Adam(self.critic.parameters(), lr=critic_lr,
+                                                 fused=fused)  # fmt: skip
         self.critic_epochs, self.minibatch_size = critic_epochs, minibatch_size
         with config_scope("tasks"):
             self.sampler = TaskSampler.from_options(env.config, training_tasks(tasks))

@@ -149,7 +149,7 @@ def _parts(agent: MLCADRL, repeats: int) -> dict[str, float]:
 
 def _critic_floor(agent: MLCADRL, repeats: int) -> float:
     """The critic's regression of a meta-iteration (both phases' rows, ``critic_epochs``) with
-    the gradients written out and the same (plain, per-tensor) Adam arithmetic."""
+    the gradients written out and one fused Adam call a step (the agent's Adam is fused)."""
     net = agent.critic.module
     rows = 2 * agent.env.num_envs * agent.env.max_episode_steps
     inputs = torch.randn(rows, agent.env.observation_spec["observation"].shape[-1])
@@ -158,7 +158,7 @@ def _critic_floor(agent: MLCADRL, repeats: int) -> float:
 
     def fit() -> None:
         for _ in range(agent.critic_epochs):
-            floors.critic_steps(net, state, inputs, target, agent.minibatch_size, fused=False)
+            floors.critic_steps(net, state, inputs, target, agent.minibatch_size)
 
     return _median(fit, repeats)
 
@@ -220,7 +220,7 @@ def markdown(results: dict, command: str, machine: str) -> str:
         row("outer step, second order (meta-gradient, CG, line search)", r["outer_math_s"],
             r["outer_floor_s"], f"{r['outer_passes']:.1f} passes"),
         row("the critic's regression (both phases' rows, 3 epochs of 64-row Adam steps)",
-            r["critic_s"], r["critic_floor_s"], "gradients written out, the same Adam"),
+            r["critic_s"], r["critic_floor_s"], "gradients written out, one fused Adam call"),
     ]  # fmt: skip
     verdicts = [
         ("vectorised sampling >= 5x per task", r["vectorized_speedup"] >= t["vectorized_speedup"],
