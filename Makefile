@@ -20,9 +20,10 @@ test: install  ## fast test suite (what CI runs), one file per worker process, o
 test-slow: install  ## learning tests (minutes)
 	$(PY) -m pytest -q -m slow
 
-lint: install
+lint: install  ## ruff, and the import layers ([tool.importlinter] in pyproject.toml, docs/layout.md)
 	$(PY) -m ruff check uav_torchrl tests
 	$(PY) -m ruff format --check uav_torchrl tests
+	$(VENV)/bin/lint-imports --no-cache
 
 format: install
 	$(PY) -m ruff format uav_torchrl tests

@@ -13,6 +13,9 @@ Resolvers (registered on import, before Hydra composes a config):
   ``existing=`` refuses, keeps or resumes (so a refused command changes none of its files).
 - ``${uav_flat:TEXT}``: ``TEXT`` with ``/`` as ``-`` (a multirun job over ``agent/loss=ppo``
   gets one flat folder).
+- ``${uav_dirname_excludes:KEY,...}``: the override keys a multirun job's folder name leaves
+  out (the study, the budget, the keys that do not change what is learned, and ``KEY``...:
+  :func:`uav_torchrl.training.run_names.dirname_excludes`).
 - ``${uav_groups:NAME,...}``: the options of config groups with their one-line summaries, for
   ``--help``; a primary config's name (``config``, ``evaluate``) stands for every group its
   defaults list names, each with the groups in its folder (``agent/loss``, ...), and the
@@ -47,6 +50,7 @@ from uav_torchrl.errors import (
     check_number,
     user_error,
 )
+from uav_torchrl.training.run_names import dirname_excludes
 
 CONF_DIR = Path(__file__).resolve().parent / "conf"
 log = logging.getLogger("uav_torchrl")
@@ -189,7 +193,8 @@ def _output_subdir(resume: Any, *, _root_: DictConfig) -> str | None:
     output_dir = OmegaConf.select(_root_, "hydra.runtime.output_dir", default=None)
     if not output_dir or "existing" not in _root_:  # not yet a job's dir, or not train's config
         return ".hydra"
-    from uav_torchrl.training.resume import existing_action
+    from uav_torchrl.training.run_dir import existing_action  # lazy: keeps torch out of the
+    # package's import (this module registers the resolvers when uav_torchrl is imported)
 
     total = OmegaConf.select(_root_, "trainer.total_frames", default=None)
     action = existing_action(Path(output_dir), _root_.get("existing"), total)
@@ -201,6 +206,7 @@ def _register_resolvers() -> None:
         "uav_run_dir": lambda resume, default: str(resume) if resume else default,
         "uav_output_subdir": _output_subdir,
         "uav_flat": lambda text: str(text).replace("/", "-"),
+        "uav_dirname_excludes": dirname_excludes,
         "uav_groups": _groups_help,
         "uav_config": _config_help,
         "uav_mul": lambda *xs: functools.reduce(lambda a, b: a * b, (int(x) for x in xs), 1),

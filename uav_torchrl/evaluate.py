@@ -3,7 +3,10 @@ trained agent with ``checkpoint=RUN_DIR`` (or its ``checkpoints/last.pt``).
 
 Prints a table and writes ``eval.json`` (``{"policy", "episodes", "metrics", "env", "seconds"}``) to
 ``eval.output`` or the run dir. With a checkpoint the env is the one the agent was trained on,
-changed by any ``env.<field>=...`` given on the command line.
+changed by any ``env.<field>=...`` given on the command line, and on the UAV task the simple
+policies (:func:`evaluate_baselines`: the AoI heuristics, random and, with ``compare_planner``,
+the planning reference) play the same episodes beside it (``compare_baselines``), as after a
+train run; ``eval.json`` holds them under ``"baselines"``.
 """
 
 from __future__ import annotations
@@ -11,6 +14,7 @@ from __future__ import annotations
 import json
 import logging
 import time
+from collections.abc import Mapping
 from pathlib import Path
 
 import hydra
@@ -20,13 +24,22 @@ from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
 from uav_torchrl.agents.base import Agent
+from uav_torchrl.agents.heuristics import greedy_policy, random_policy, tune_greedy_speed
+from uav_torchrl.agents.planner import planner_policy
 from uav_torchrl.cli import entry_point, one_line_hydra_errors
 from uav_torchrl.components import make_agent
 from uav_torchrl.errors import config_scope
 from uav_torchrl.training.checkpoint import CheckpointError, config_mismatch, load_checkpoint
-from uav_torchrl.training.evaluation import evaluate_policy, evaluation_report, format_table
+from uav_torchrl.training.evaluation import (
+    evaluate_episodes,
+    evaluate_policy,
+    evaluation_report,
+    format_table,
+    summarize,
+)
 from uav_torchrl.training.experiment import fresh_networks
 from uav_torchrl.training.resume import checkpoint_path
+from uav_torchrl.training.run_names import agent_label
 from uav_torchrl.utils import tune_allocator
 
 one_line_hydra_errors()  # Hydra's own errors (an unknown key, ...) as one line, exit 2
@@ -71,6 +84,55 @@ def load_agent(checkpoint: Path, env_overrides: list[str], device: str,
     return agent, env_cfg, payload
 
 
+# The simple policies of :func:`evaluate_baselines` as results tables name them.
+BASELINE_NAMES = {
+    "greedy": "AoI heuristic (paper: full speed)",
+    "greedy_tuned": "AoI heuristic at its best speed",
+    "greedy_gain": "AoI heuristic at its best speed, scheduling by expected gain",
+    "random": "random",
+}
+PLANNER_NAME = "planner (lookahead over the gain heuristic)"
+
+
+def evaluate_baselines(env, seed: int, episodes: int,
+                       planner: bool = False) -> dict[str, dict[str, torch.Tensor]]:  # fmt: skip
+    """Each metric per episode ``[episodes]`` of the paper's AoI heuristic (``greedy``: full
+    speed), the AoI heuristic at its best speed (``greedy_tuned``: cruising at the speed
+    :func:`tune_greedy_speed` picks on other episodes; its ``speed`` is a metric too), the same
+    scheduling by expected gain (``greedy_gain``, at that speed), random and, with ``planner``,
+    the planning reference (``planner``: ``policy=planner``'s defaults, its lookahead seeded
+    from ``seed``; ``seconds_per_episode`` is a metric of it), ``env`` reseeded with ``seed``
+    before each so that all play the episodes a policy evaluated after ``env.set_seed(seed)``
+    played."""
+    speed = tune_greedy_speed(env, seed, episodes)
+    policies = {
+        "greedy": greedy_policy(env),
+        "greedy_tuned": greedy_policy(env, speed, cruise=True),
+        "greedy_gain": greedy_policy(env, speed, cruise=True, schedule="gain"),
+        "random": random_policy(env),
+    }
+    if planner:
+        policies["planner"] = planner_policy(env, base_speed=speed, seed=seed)
+    out = {}
+    for label, policy in policies.items():
+        env.set_seed(seed)
+        start = time.perf_counter()
+        out[label] = evaluate_episodes(env, policy, episodes, env.max_episode_steps)
+        if label == "planner":
+            out[label]["seconds_per_episode"] = torch.full(
+                (episodes,), (time.perf_counter() - start) / episodes
+            )
+    out["greedy_tuned"]["speed"] = torch.full((episodes,), speed)
+    return out
+
+
+def references(env, seed: int, episodes: int, planner: bool) -> dict[str, dict]:
+    """:func:`evaluate_baselines` summarised (``{label: {metric: {"mean", "std", "n"}}}``): the
+    rows a train run or a checkpoint's evaluation prints beside the agent's."""
+    played = evaluate_baselines(env, seed, episodes, planner=planner)
+    return {label: summarize(metrics) for label, metrics in played.items()}
+
+
 def build_policy(cfg: DictConfig, env_overrides: list[str]):
     """``(env, policy, name)``: a heuristic from ``cfg.policy``, or the actor of
     ``cfg.checkpoint`` (for MLCADRL the unadapted meta-policy: ``meta_test`` adapts it) on its
@@ -83,7 +145,7 @@ def build_policy(cfg: DictConfig, env_overrides: list[str]):
     agent, env_cfg, payload = load_agent(Path(cfg.checkpoint), env_overrides, cfg.device,
                                          cfg.seed)  # fmt: skip
     env = instantiate(env_cfg, batch_size=[num_envs], seed=cfg.seed, device=cfg.device)
-    return env, agent.actor, payload.get("name", "agent")
+    return env, agent.actor, agent_label(payload.get("choices"), payload.get("name", "agent"))
 
 
 def run(cfg: DictConfig, policy_name: str, output_dir: Path,
@@ -99,10 +161,14 @@ def run(cfg: DictConfig, policy_name: str, output_dir: Path,
     env_dict = env.config.to_dict() if hasattr(env, "config") else OmegaConf.to_container(cfg.env)
     report = evaluation_report(name, cfg.eval.episodes, metrics, env_dict)
     report["seconds"] = seconds  # the evaluation's wall-clock (a planner's cost)
+    rows: dict[str, Mapping] = {name: metrics}
+    if trained and cfg.compare_baselines and hasattr(env, "tasks"):  # the agent's episodes
+        report["baselines"] = references(env, cfg.seed, cfg.eval.episodes, cfg.compare_planner)
+        rows.update(report["baselines"])
     path = Path(cfg.eval.output) if cfg.eval.output else output_dir / "eval.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(report, indent=2))
-    log.info("%s", format_table({name: metrics}))
+    log.info("%s", format_table(rows))
     log.info("%.1f s for %d episodes", seconds, cfg.eval.episodes)
     log.info("wrote %s", path)
     return report

@@ -30,12 +30,11 @@ from hydra.core.hydra_config import HydraConfig
 from hydra.utils import instantiate
 from omegaconf import DictConfig
 
-from uav_torchrl.agents.heuristics import evaluate_baselines
 from uav_torchrl.agents.mlcadrl import MLCADRL, held_out_tasks
 from uav_torchrl.cli import entry_point, one_line_hydra_errors
 from uav_torchrl.envs import Task
 from uav_torchrl.errors import ConfigError, check_bool, check_number, config_scope
-from uav_torchrl.evaluate import load_agent
+from uav_torchrl.evaluate import evaluate_baselines, load_agent
 from uav_torchrl.meta import MAML
 from uav_torchrl.meta import summary as S
 from uav_torchrl.meta.adaptation import (

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import re
 from pathlib import Path
 
 import matplotlib
@@ -23,6 +22,7 @@ import matplotlib.pyplot as plt
 
 from uav_torchrl.training.evaluation import mean_ci
 from uav_torchrl.training.logging import read_rows
+from uav_torchrl.training.run_names import overrides_of, run_dirs
 
 
 def learning_curve(run_dir: Path, out: Path, metric: str | None = None,
@@ -57,26 +57,6 @@ def learning_curve(run_dir: Path, out: Path, metric: str | None = None,
     ax.set_title(title or run_dir.name)
     ax.legend()
     return save_figure(fig, ax, out)
-
-
-def _job_order(path: Path) -> list[int | str]:
-    """Sort key of a folder name with its numbers compared as numbers: Hydra's job folders
-    (``<job number>_<overrides>``) in the sweep's order, ``2_...`` before ``10_...``."""
-    return [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", path.name)]
-
-
-def run_dirs(path: Path) -> list[Path]:
-    """``path`` if it is a run dir (it holds ``metrics.csv``), else its job folders that are."""
-    if (path / "metrics.csv").is_file():
-        return [path]
-    found = (
-        sorted((p for p in path.glob("*") if (p / "metrics.csv").is_file()), key=_job_order)
-        if path.is_dir()
-        else []
-    )
-    if not found:
-        raise ValueError(f"{path} is neither a run dir nor a multirun dir of run dirs")
-    return found
 
 
 def mean_curve(dirs: list[Path], metric: str,
@@ -152,8 +132,6 @@ def same_config(label: str, runs: list[Path]) -> None:
     seed (their ``.hydra/overrides.yaml``, as ``report`` labels runs): a curve averages seeds
     of one configuration, never, say, a study's TRPO and PPO jobs. Runs without Hydra's record
     are taken as they are."""
-    from uav_torchrl.report import overrides_of  # report draws with this module
-
     configs = [set(overrides_of(d)[0]) for d in runs if (d / ".hydra" / "overrides.yaml").is_file()]
     if len({frozenset(c) for c in configs}) < 2:
         return

@@ -2,9 +2,11 @@
 ``python -m uav_torchrl.report DIR [DIR ...] [--out REPORT_DIR] [--metric eval/cost] [--x KEY]``.
 
 Each ``DIR`` is a run dir or a multirun dir whose job folders are run dirs (a ``metrics.csv``
-each). A run's label is its command-line overrides (``.hydra/overrides.yaml``) without the seed
-and the keys that do not change what is learned (logging, progress, device); runs with the same
-label are its seeds. Writes, under ``--out`` (default: the first ``DIR``'s ``report/``):
+each). A run's label is its agent and update rule and the overrides in which the reported runs
+differ, without the seed and the keys that do not change what is learned (logging, progress,
+device): ``cadrl (trpo), agent.loss.max_kl=0.02`` (:func:`uav_torchrl.training.run_names.labels`);
+runs with the same label are its seeds. Writes, under ``--out`` (default: the first ``DIR``'s
+``report/``):
 
 - ``runs.csv``: one row per run, iteration and metric (``label, seed, run, frames, iteration,
   metric, value``), and per run its final evaluation (``eval.json``, metric ``final/<name>``)
@@ -16,7 +18,7 @@ label are its seeds. Writes, under ``--out`` (default: the first ``DIR``'s ``rep
 
 With ``--x KEY`` (a swept override, e.g. ``env.n_sensors`` for Fig. 4) the figure is instead
 ``sweep_<KEY>.png`` / ``.pdf``: the final cost, AoI, energy and training time against the key's
-values, one line per label without the key (mean and 95% interval over seeds), the heuristics
+values, one line per label (without the key; mean and 95% interval over seeds), the heuristics
 played on the same episodes dashed; ``report.md`` gets the same numbers as a table.
 
 A task-change study (``experiment=fig7_task_change``) gets ``task_change.json``,
@@ -31,55 +33,25 @@ import csv
 import json
 from pathlib import Path
 
-import matplotlib.pyplot as plt
-from omegaconf import OmegaConf
-
-from uav_torchrl.plots import curves, run_dirs, save_figure
+from uav_torchrl.experiments import task_change
+from uav_torchrl.plots import curves, plt, save_figure
 from uav_torchrl.training.evaluation import mean_ci
 from uav_torchrl.training.logging import read_rows
+from uav_torchrl.training.run_names import key_of, labels, overrides_of, run_dirs
 
-# Overrides left out of a run's label: those that do not change what it learns, and the study
-# and budget that its folder already names (outputs/experiments/<study>/<budget>).
-IGNORED = ("seed", "logger", "trainer.progress", "device", "compare_baselines", "compare_planner",
-           "existing", "experiment", "budget")  # fmt: skip
 FINAL = ("cost", "avg_aoi", "avg_energy", "restoring_frac")
 SWEPT = ("cost", "avg_aoi", "avg_energy", "seconds")  # the panels of a sweep figure
 UNITS = {"avg_aoi": "avg AoI (slots)", "avg_energy": "avg energy (J/slot)",
          "seconds": "training time (s)"}  # fmt: skip
 
 
-def overrides_of(run: Path) -> tuple[list[str], int]:
-    """The overrides of a run dir that make its label (``.hydra/overrides.yaml`` without
-    :data:`IGNORED`), and its seed (from them, else its config, else 0)."""
-    path = run / ".hydra" / "overrides.yaml"
-    overrides = OmegaConf.to_container(OmegaConf.load(path)) if path.is_file() else []
-    kept, seed = [], None
-    for item in overrides:
-        key, _, value = item.lstrip("+~").partition("=")
-        if key == "seed":
-            seed = int(value)
-        elif key not in IGNORED and not key.startswith("hydra."):
-            kept.append(item)
-    if seed is None:
-        config = run / ".hydra" / "config.yaml"
-        seed = int(OmegaConf.load(config).get("seed", 0)) if config.is_file() else 0
-    return kept, seed
-
-
-def label_of(run: Path) -> tuple[str, int]:
-    """``(label, seed)`` of a run dir: its kept overrides (none: ``defaults``, or its folder
-    name when it has no ``.hydra/``)."""
-    kept, seed = overrides_of(run)
-    has_hydra = (run / ".hydra" / "overrides.yaml").is_file()
-    return (",".join(kept) if kept else ("defaults" if has_hydra else run.name)), seed
-
-
 def gather(dirs: list[Path]) -> dict[str, list[Path]]:
     """``{label: [run dirs]}`` over every run of ``dirs`` (in label order of first sight)."""
+    runs = [run for d in dirs for run in run_dirs(d)]
+    named = labels(runs)
     groups: dict[str, list[Path]] = {}
-    for d in dirs:
-        for run in run_dirs(d):
-            groups.setdefault(label_of(run)[0], []).append(run)
+    for run in runs:
+        groups.setdefault(named[run], []).append(run)
     return groups
 
 
@@ -88,7 +60,7 @@ def tidy_rows(groups: dict[str, list[Path]]) -> list[dict]:
     out = []
     for label, runs in groups.items():
         for run in runs:
-            seed = label_of(run)[1]
+            seed = overrides_of(run)[1]
             base = {"label": label, "seed": seed, "run": str(run)}
             for row in read_rows(run / "metrics.csv", 10**12):
                 for metric, value in row.items():
@@ -147,26 +119,26 @@ def sweep(dirs: list[Path], key: str) -> dict[str, dict[float | str, list[dict]]
     """``{label without key: {value of key: [per seed: {"final": ..., <heuristic>: ...,
     "seconds": ...}]}}`` over the finished runs of ``dirs`` (those with an ``eval.json``);
     numeric values are floats, others (``agent/loss=ppo``) stay strings."""
-    out: dict[str, dict[float | str, list[dict]]] = {}
-    for d in dirs:
-        for run in run_dirs(d):
-            kept, _ = overrides_of(run)
-            values = [i.partition("=")[2] for i in kept if i.lstrip("+~").partition("=")[0] == key]
-            finals = _finals(run)
-            if not values or "final" not in finals:
-                continue
-            rest = ",".join(i for i in kept if i.lstrip("+~").partition("=")[0] != key)
-            rows = read_rows(run / "metrics.csv", 10**12)
-            # collection and updates over every row: a resumed run's time/elapsed restarts
-            finals["seconds"] = sum(r.get("time/collect", 0.0) + r.get("time/update", 0.0)
-                                    for r in rows)  # fmt: skip
-            try:
-                value: float | str = float(values[0])
-            except ValueError:
-                value = values[0]
-            out.setdefault(rest or "defaults", {}).setdefault(value, []).append(finals)
-    if not out:
+    swept = {}
+    for run in (run for d in dirs for run in run_dirs(d)):
+        values = [o.partition("=")[2] for o in overrides_of(run)[0] if key_of(o) == key]
+        if values and "final" in _finals(run):
+            swept[run] = values[0]
+    if not swept:
         raise ValueError(f"no finished run of {[str(d) for d in dirs]} sets {key}=...")
+    named = labels(list(swept), without=key)
+    out: dict[str, dict[float | str, list[dict]]] = {}
+    for run, shown in swept.items():
+        finals = _finals(run)
+        rows = read_rows(run / "metrics.csv", 10**12)
+        # collection and updates over every row: a resumed run's time/elapsed restarts
+        finals["seconds"] = sum(r.get("time/collect", 0.0) + r.get("time/update", 0.0)
+                                for r in rows)  # fmt: skip
+        try:
+            value: float | str = float(shown)
+        except ValueError:
+            value = shown
+        out.setdefault(named[run], {}).setdefault(value, []).append(finals)
     return out
 
 
@@ -239,8 +211,6 @@ def write(dirs: list[Path], out: Path, metric: str = "eval/cost",
     and ``report.md`` under ``out``; returns their paths. A task-change study (Fig. 7: its jobs
     hold a ``task_change.json``) gets its own table and figure
     (:func:`uav_torchrl.experiments.task_change.write_report`)."""
-    from uav_torchrl.experiments import task_change
-
     if any(task_change.jobs(d) for d in dirs):
         return task_change.write_report(dirs, out)
     groups = gather(dirs)

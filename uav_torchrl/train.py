@@ -1,10 +1,12 @@
 """Train an agent: ``python -m uav_torchrl.train [agent=cadrl] [trainer=smoke] [env=gym ...]``.
 
 The run dir gets ``.hydra/``, ``train.log``, ``metrics.csv``, ``checkpoints/last.pt``,
-``eval.json`` and, on the UAV task, ``baselines.json`` (the AoI heuristic and random on the same
-evaluation episodes). ``resume=RUN_DIR`` continues an interrupted run with the config it was
-trained with. A run dir that already holds a run is refused unless ``existing=continue``
-(resume or keep it) or ``existing=overwrite`` (replace it) says what to do with it. Exit
+``eval.json`` and, on the UAV task, ``baselines.json`` (the AoI heuristics, random and the
+planner on the same evaluation episodes). ``resume=RUN_DIR`` continues an interrupted run with
+the config it was trained with; a run dir that already holds a run is refused unless
+``existing=continue`` or ``existing=overwrite`` says what to do with it
+(:mod:`uav_torchrl.training.run_dir`). A job runs ``cfg.job`` when a study names its own
+(``experiment=fig7_task_change``: a chain of runs, not one), else :func:`train`. Exit
 statuses: :mod:`uav_torchrl.errors` (``--help`` lists them).
 """
 
@@ -18,22 +20,16 @@ from pathlib import Path
 
 import hydra
 from hydra.core.hydra_config import HydraConfig
+from hydra.utils import get_method
 from omegaconf import DictConfig
 
-from uav_torchrl.agents.heuristics import evaluate_baselines
 from uav_torchrl.cli import entry_point, one_line_hydra_errors
-from uav_torchrl.errors import EXIT_SIGNAL_BASE, RunDirError, check_choice
-from uav_torchrl.training.evaluation import format_table, summarize
+from uav_torchrl.errors import EXIT_SIGNAL_BASE
+from uav_torchrl.evaluate import references
+from uav_torchrl.training.evaluation import format_table
 from uav_torchrl.training.experiment import Experiment
-from uav_torchrl.training.resume import (
-    EXISTING,
-    clear_run,
-    existing_action,
-    held_frames,
-    resumed_choices,
-    resumed_config,
-    with_resumable_keys,
-)
+from uav_torchrl.training.run_dir import start
+from uav_torchrl.training.run_names import agent_label
 from uav_torchrl.utils import tune_allocator
 
 one_line_hydra_errors()  # Hydra's own errors (an unknown key, ...) as one line, exit 2
@@ -44,71 +40,43 @@ log = logging.getLogger("uav_torchrl.train")
 @hydra.main(config_path="conf", config_name="config", version_base="1.3")
 @entry_point
 def main(cfg: DictConfig) -> float:
-    """Trains, evaluates and returns the final deterministic cost (on a gymnasium task minus
-    the return): the objective of a sweeper (``hydra/sweeper=optuna`` minimises it)."""
+    """Runs the job and returns its objective, the final deterministic cost (on a gymnasium
+    task minus the return): what a sweeper minimises (``hydra/sweeper=optuna``)."""
     tune_allocator()
+    job = get_method(cfg.job) if cfg.get("job") else train
+    return job(cfg)
+
+
+def train(cfg: DictConfig) -> float:
+    """One training run in the Hydra job's dir: how it starts there (new, resumed, kept or
+    refused) → the experiment → the simple policies on its evaluation episodes → the table."""
     hc = HydraConfig.get()
-    if cfg.get("task_change") is not None:  # a job of the task-change study (Fig. 7)
-        from uav_torchrl.experiments.task_change import run_job
-
-        return run_job(cfg, Path(hc.runtime.output_dir))["objective"]
-    name = hc.runtime.choices["agent"]
-    choices = {g: c for g, c in hc.runtime.choices.items() if not g.startswith("hydra/")}
     run_dir = Path(hc.runtime.output_dir)
-    check_choice("existing", cfg.existing, EXISTING)
-    action = "new" if cfg.resume else existing_action(run_dir, cfg.existing,
-                                                      cfg.trainer.total_frames)  # fmt: skip
-    if action == "refuse":
-        raise RunDirError(
-            f"{shown_path(run_dir)} holds a run ({held_frames(run_dir)} frames); pass "
-            "existing=continue to resume it or existing=overwrite to replace it"
-        )
-    if action == "keep":  # a finished job
-        log.info("%s finished earlier (existing=continue): kept as it is", run_dir)
-        return objective(json.loads((run_dir / "eval.json").read_text())["metrics"])
-    clear = None
-    if action == "overwrite":  # existing=overwrite, or continue with nothing to resume
-
-        def clear() -> None:  # once the new run is built and checked
-            clear_run(run_dir, run_dir / f"{hc.job.name}.log", cfg.logger.get("name"))
-            log.info("%s held a run (existing=%s): its files deleted, training anew", run_dir,
-                     cfg.existing)  # fmt: skip
-
-    if action == "resume":  # stopped, or finished with a smaller budget
-        cfg.resume = str(run_dir)
-    if cfg.resume:
-        composed = cfg
-        cfg, checkpoint = resumed_config(cfg, hc.overrides.task, hc.runtime.choices)
-        if action == "resume":  # the study's budget as its files now say, not the checkpoint's
-            cfg = with_resumable_keys(cfg, composed)
-        name = checkpoint.get("name", name)
-        choices = resumed_choices(checkpoint, choices)
-        log.info("resuming %s at iteration %d (%d frames)", cfg.resume, checkpoint["iteration"],
-                 checkpoint["frames"])  # fmt: skip
-    experiment = Experiment(cfg, run_dir, name=name, choices=choices, before_writing=clear)
+    plan = start(cfg, run_dir, hc.overrides.task, hc.runtime.choices,
+                 run_dir / f"{hc.job.name}.log")  # fmt: skip
+    if plan.finished is not None:
+        return objective(plan.finished["metrics"])
+    experiment = Experiment(plan.cfg, run_dir, name=plan.name, choices=plan.choices,
+                            before_writing=plan.before_writing)  # fmt: skip
     report = experiment.run()
     if report is None:
         stopped(experiment)
-    rows = {name: report["metrics"]}
-    env = experiment.eval_env
-    if cfg.compare_baselines and hasattr(env, "tasks"):
-        played = evaluate_baselines(
-            env, cfg.seed + 1, cfg.trainer.eval_episodes, planner=cfg.get("compare_planner", False)
-        )  # its episodes
-        baselines = {label: summarize(metrics) for label, metrics in played.items()}
-        (experiment.run_dir / "baselines.json").write_text(json.dumps(baselines, indent=2))
-        rows.update(baselines)
+    rows = {agent_label(plan.choices, plan.name): report["metrics"], **compare(experiment)}
     log.info("results:\n%s", format_table(rows))
     log.info("run dir: %s", experiment.run_dir)
     return objective(report["metrics"])
 
 
-def shown_path(path: Path) -> str:
-    """``path`` as a user would type it: relative to the working dir when it lies inside."""
-    try:
-        return str(path.resolve().relative_to(Path.cwd().resolve()))
-    except ValueError:
-        return str(path)
+def compare(experiment: Experiment) -> dict[str, dict]:
+    """The simple policies on the run's evaluation episodes (``compare_baselines``, on the UAV
+    task; the planner with ``compare_planner``), written to ``baselines.json``."""
+    cfg, env = experiment.cfg, experiment.eval_env
+    if not cfg.compare_baselines or not hasattr(env, "tasks"):
+        return {}
+    rows = references(env, cfg.seed + 1, cfg.trainer.eval_episodes,
+                      cfg.get("compare_planner", False))  # fmt: skip
+    (experiment.run_dir / "baselines.json").write_text(json.dumps(rows, indent=2))
+    return rows
 
 
 def objective(metrics: dict) -> float:

@@ -340,7 +340,8 @@ def test_metrics_csv_appends_rows_and_rewrites_for_a_new_column(tmp_path):
 
 def test_curves_average_the_seeds_of_a_multirun_dir_in_one_figure(tmp_path):
     from uav_torchrl.plots import main as plots
-    from uav_torchrl.plots import mean_curve, run_dirs
+    from uav_torchrl.plots import mean_curve
+    from uav_torchrl.training.run_names import run_dirs
 
     for seed, costs in enumerate(([1500.0, 1200.0, 1100.0], [1400.0, 1000.0, 900.0])):
         job = tmp_path / "multi" / f"{seed}_seed={seed}"

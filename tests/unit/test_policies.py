@@ -8,7 +8,6 @@ import torch
 from tests.conftest import ALWAYS_ARRIVE, make_env, step
 from uav_torchrl.agents.heuristics import (
     TUNING_SEED_OFFSET,
-    evaluate_baselines,
     greedy_policy,
     idle_policy,
     random_policy,
@@ -17,6 +16,7 @@ from uav_torchrl.agents.heuristics import (
 from uav_torchrl.agents.planner import planner_policy
 from uav_torchrl.envs import keys as K
 from uav_torchrl.errors import ConfigError
+from uav_torchrl.evaluate import evaluate_baselines
 from uav_torchrl.training.evaluation import evaluate_episodes, evaluate_policy
 
 

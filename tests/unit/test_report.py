@@ -6,7 +6,8 @@ import json
 
 import pytest
 
-from uav_torchrl.report import gather, label_of, main
+from uav_torchrl.report import gather, main
+from uav_torchrl.training.run_names import labels, overrides_of
 
 
 def fake_run(root, name, overrides, costs, final, baselines=None):
@@ -32,7 +33,9 @@ def test_the_report_groups_seeds_by_their_overrides_and_writes_csv_table_and_fig
                  {"cost": f, "avg_aoi": 20.0}, {"greedy": 1200.0 + seed})  # fmt: skip
     fake_run(multi, "2_agent=pdqn,seed=0", ["agent=pdqn", "seed=0"], [1300.0, 900.0],
              {"cost": 900.0}, {"greedy": 1200.0})  # fmt: skip
-    assert label_of(multi / "1_agent=dqn,seed=1") == ("agent=dqn", 1)
+    runs = sorted(p for p in multi.iterdir())
+    assert labels(runs)[multi / "1_agent=dqn,seed=1"] == "agent=dqn"
+    assert overrides_of(multi / "1_agent=dqn,seed=1")[1] == 1
     groups = gather([multi])
     assert {k: len(v) for k, v in groups.items()} == {"agent=dqn": 2, "agent=pdqn": 1}
 

@@ -8,7 +8,6 @@ Each factory takes the env (for its config and specs) and returns a ``TensorDict
 from __future__ import annotations
 
 import math
-import time
 
 import torch
 from tensordict.nn import TensorDictModule
@@ -209,16 +208,6 @@ SPEED_GRID = (4.0, 6.0, 8.0, 10.0, 12.0, 14.0, 16.0, 18.0, 20.0)
 TUNING_SEED_OFFSET = 7919
 
 
-# The heuristics of :func:`evaluate_baselines` as results tables name them.
-BASELINE_NAMES = {
-    "greedy": "AoI heuristic (paper: full speed)",
-    "greedy_tuned": "AoI heuristic at its best speed",
-    "greedy_gain": "AoI heuristic at its best speed, scheduling by expected gain",
-    "random": "random",
-}
-PLANNER_NAME = "planner (lookahead over the gain heuristic)"
-
-
 def tune_greedy_speed(env, seed: int, episodes: int,
                       speeds: tuple[float, ...] = SPEED_GRID) -> float:  # fmt: skip
     """The speed of ``speeds`` (capped at the env's ``max_speed``) at which the cruising AoI
@@ -231,37 +220,3 @@ def tune_greedy_speed(env, seed: int, episodes: int,
                                    env.max_episode_steps)  # fmt: skip
         costs[v] = played["cost"].mean().item()
     return min(costs, key=costs.get)
-
-
-def evaluate_baselines(env, seed: int, episodes: int,
-                       planner: bool = False) -> dict[str, dict[str, Tensor]]:  # fmt: skip
-    """Each metric per episode ``[episodes]`` of the paper's AoI heuristic (``greedy``: full
-    speed), the AoI heuristic at its best speed (``greedy_tuned``: cruising at the speed
-    :func:`tune_greedy_speed` picks on other episodes; its ``speed`` is a metric too), the same
-    scheduling by expected gain (``greedy_gain``, at that speed), random and, with ``planner``,
-    the planning reference (``planner``: ``policy=planner``'s defaults, its lookahead seeded
-    from ``seed``; ``seconds_per_episode`` is a metric of it), ``env`` reseeded with ``seed``
-    before each so that all play the episodes a policy evaluated after ``env.set_seed(seed)``
-    played."""
-    from uav_torchrl.agents.planner import planner_policy  # the planner builds on this module
-
-    speed = tune_greedy_speed(env, seed, episodes)
-    policies = {
-        "greedy": greedy_policy(env),
-        "greedy_tuned": greedy_policy(env, speed, cruise=True),
-        "greedy_gain": greedy_policy(env, speed, cruise=True, schedule="gain"),
-        "random": random_policy(env),
-    }
-    if planner:
-        policies["planner"] = planner_policy(env, base_speed=speed, seed=seed)
-    out = {}
-    for label, policy in policies.items():
-        env.set_seed(seed)
-        start = time.perf_counter()
-        out[label] = evaluate_episodes(env, policy, episodes, env.max_episode_steps)
-        if label == "planner":
-            out[label]["seconds_per_episode"] = torch.full(
-                (episodes,), (time.perf_counter() - start) / episodes
-            )
-    out["greedy_tuned"]["speed"] = torch.full((episodes,), speed)
-    return out

@@ -17,6 +17,7 @@ resume: null                 # RUN_DIR of an interrupted run: continue it with i
 existing: refuse             # a run dir that holds a run (a checkpoint, metrics.csv or eval.json): refuse (an error, exit 2) | continue (keep it if finished, resume it if checkpointed; the studies' default) | overwrite (delete its files, train anew)
 compare_baselines: true      # after training on env=uav, print the AoI heuristics and random beside it
 compare_planner: true        # ... and the planning reference (policy=planner's defaults; about 0.5 s an episode here)
+job: null                    # the function a job runs instead of one training run (module.function; experiment=fig7_task_change sets its own: a chain of runs)
 
 hydra:
   callbacks:
@@ -32,7 +33,7 @@ hydra:
     chdir: false
     config:
       override_dirname:
-        exclude_keys: [experiment, budget]   # a study's folder already names both (outputs/experiments/<study>/<budget>)
+        exclude_keys: ${uav_dirname_excludes:}   # a job's folder names what it learns: not the study and budget (its sweep dir names both), logging, progress, device or the comparisons printed beside it
   help:
     app_name: uav_torchrl.train
     header: |

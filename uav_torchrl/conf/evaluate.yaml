@@ -8,6 +8,8 @@ defaults:
 checkpoint: null             # a train run's dir or its checkpoints/last.pt: evaluate that agent instead of `policy`
 seed: 0                      # env and policy seed
 device: cpu                  # where the env runs (cpu or cuda)
+compare_baselines: true      # with a checkpoint on env=uav: play the AoI heuristics and random on the agent's episodes and print them beside it
+compare_planner: true        # ... and the planning reference (policy=planner's defaults)
 
 eval:
   episodes: 100              # episodes to evaluate

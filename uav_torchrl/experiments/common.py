@@ -16,7 +16,7 @@ from hydra.errors import HydraException
 from hydra.initialize import get_gh_backup, restore_gh_from_backup
 from omegaconf import DictConfig
 
-from uav_torchrl.cli import CONF_DIR
+from uav_torchrl.cli import CONF_DIR, hydra_error
 from uav_torchrl.training.evaluation import mean_ci
 from uav_torchrl.training.experiment import Experiment
 from uav_torchrl.training.logging import read_rows
@@ -32,8 +32,6 @@ def train_config(overrides: Sequence[str]) -> DictConfig:
         with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
             return compose("config", overrides=list(overrides))
     except HydraException as err:  # a bad override of the study's (task_change.overrides)
-        from uav_torchrl.cli import hydra_error
-
         raise ValueError(f"a run of the study: {hydra_error(err) or err}") from err
     finally:
         restore_gh_from_backup(backup)

@@ -34,13 +34,13 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from hydra.core.hydra_config import HydraConfig
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
-from uav_torchrl.agents.heuristics import BASELINE_NAMES, PLANNER_NAME, evaluate_baselines
 from uav_torchrl.envs import default_task
 from uav_torchrl.errors import ConfigError, check_choice, check_number
-from uav_torchrl.evaluate import load_agent
+from uav_torchrl.evaluate import BASELINE_NAMES, PLANNER_NAME, evaluate_baselines, load_agent
 from uav_torchrl.experiments.common import (
     curve,
     mean_ci,
@@ -50,6 +50,7 @@ from uav_torchrl.experiments.common import (
     train_config,
 )
 from uav_torchrl.meta.adaptation import adaptation_curve
+from uav_torchrl.plots import plt, save_figure
 from uav_torchrl.training.checkpoint import rng_state, save_checkpoint
 from uav_torchrl.training.logging import write_whole
 
@@ -160,6 +161,12 @@ def heuristic_costs(seed: int, tasks: Sequence[list[str]],
     return out
 
 
+def job(cfg: DictConfig) -> float:
+    """A job of the study in the Hydra job's run dir (``job`` of the study's config, which the
+    train entry point runs): :func:`run_job`; returns the cost after the switch."""
+    return run_job(cfg, Path(HydraConfig.get().runtime.output_dir))["objective"]
+
+
 def run_job(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     """One job of the study (``task_change.method`` at ``seed``): its pretraining, both phases
     and the heuristics on the same episodes; writes and returns ``<run_dir>/task_change.json``
@@ -229,8 +236,6 @@ def figure(results: dict[int, dict], episodes: int, path: Path,
     """Cost against episodes (both tasks), mean and 95% interval over seeds per method; the AoI
     heuristic's mean cost on each task dashed, at full speed and at its best speed, and the
     planning reference's where the jobs played it."""
-    from uav_torchrl.plots import plt, save_figure  # the Agg backend
-
     fig, ax = plt.subplots(figsize=(8, 4.5))
     for i, method in enumerate(next(iter(results.values()))):
         for phase in (0, 1):

@@ -1,13 +1,11 @@
 """``resume=RUN_DIR``: the config of a resumed run is the one its checkpoint was trained with;
 command-line overrides apply only to the keys that may change (:data:`RESUMABLE`), and an
 override of any other key to another value is an error naming the config group choice that
-differs, then the keys and both values. ``existing=``: what a train run does in a run dir that
-already holds a run (:func:`existing_action`)."""
+differs, then the keys and both values. What a train run does in a run dir that already holds
+a run (``existing=``) is :mod:`uav_torchrl.training.run_dir`'s."""
 
 from __future__ import annotations
 
-import json
-import shutil
 from collections.abc import Iterable, Iterator, Mapping
 from pathlib import Path
 from typing import Any
@@ -16,7 +14,6 @@ from hydra.core.override_parser.overrides_parser import OverridesParser
 from omegaconf import DictConfig, OmegaConf
 
 from uav_torchrl.training.checkpoint import CheckpointError, load_checkpoint
-from uav_torchrl.training.logging import read_rows
 
 # Config keys a resumed run may change (budgets, logging, where it runs).
 RESUMABLE = (
@@ -54,13 +51,6 @@ ABSENT = {
     "agent.critic_schedule_head": "linear",
 }
 _MISSING = object()
-# existing=: refuse (the default: a one-line error) | continue (keep a finished run, resume a
-# checkpointed one; the studies') | overwrite (delete the earlier run's files, train anew)
-EXISTING = ("refuse", "continue", "overwrite")
-# A run dir holding any of these holds a run.
-RUN_FILES = ("checkpoints/last.pt", "metrics.csv", "eval.json")
-# What a train run writes (``existing=overwrite`` deletes them; its log file is emptied).
-RUN_OUTPUTS = ("checkpoints/last.pt", "metrics.csv", "eval.json", "baselines.json")
 SHOWN_CONFLICTS = 5  # keys named in a resume conflict (after the config group choices)
 # Groups of the global package that name no key of their own, and the config node each one
 # sets: budget=<name> selects trainer=<name> (conf/budget/), so a resume compares it as that.
@@ -197,78 +187,3 @@ def with_resumable_keys(resumed: DictConfig, composed: DictConfig) -> DictConfig
         if value is not _MISSING:
             OmegaConf.update(resumed, key, value, force_add=True, merge=False)
     return resumed
-
-
-def holds_run(run_dir: Path) -> bool:
-    """Whether ``run_dir`` holds a run (any of :data:`RUN_FILES`)."""
-    return any((run_dir / name).is_file() for name in RUN_FILES)
-
-
-def eval_frames(run_dir: Path) -> int | None:
-    """The frames of the train run's ``eval.json`` in ``run_dir``; None when there is none, or
-    it is not a train run's (an ``evaluate`` report has no frames) or not whole."""
-    try:
-        return int(json.loads((run_dir / "eval.json").read_text())["frames"])
-    except (OSError, ValueError, KeyError, TypeError):
-        return None
-
-
-def held_frames(run_dir: Path) -> int:
-    """The frames of the run ``run_dir`` holds: its ``eval.json``'s, else its ``metrics.csv``'s
-    last row's, else its checkpoint's."""
-    if (frames := eval_frames(run_dir)) is not None:
-        return frames
-    if (run_dir / "metrics.csv").is_file() and (rows := read_rows(run_dir / "metrics.csv", 10**18)):
-        return int(rows[-1]["frames"])
-    ckpt = checkpoint_path(run_dir)
-    try:
-        return int(load_checkpoint(ckpt)["frames"]) if ckpt.is_file() else 0
-    except CheckpointError:  # a corrupt checkpoint still holds a run: the refusal names it
-        return 0
-
-
-def existing_action(run_dir: Path, existing: Any, total_frames: Any) -> str:
-    """What a train run does in ``run_dir`` (not a ``resume=``): ``"new"`` (it holds no run),
-    ``"refuse"`` (``existing=refuse``, or a value that is not one of :data:`EXISTING`),
-    ``"keep"`` (``existing=continue`` and its ``eval.json`` is of ``total_frames`` or more),
-    ``"resume"`` (``existing=continue`` and a checkpoint) or ``"overwrite"`` (``existing=
-    overwrite``, or ``continue`` with nothing to resume: train anew)."""
-    if not holds_run(run_dir):
-        return "new"
-    if existing == "overwrite":
-        return "overwrite"
-    if existing != "continue":
-        return "refuse"
-    done = eval_frames(run_dir)
-    if done is not None and done >= total_frames:
-        return "keep"
-    return "resume" if checkpoint_path(run_dir).is_file() else "overwrite"
-
-
-def clear_run(run_dir: Path, log_file: Path, exp_name: str | None = None) -> None:
-    """Deletes what an earlier run wrote into ``run_dir`` and empties ``log_file`` (the entry
-    point's log, which Hydra has opened to append): its checkpoint, ``metrics.csv``,
-    ``eval.json``, ``baselines.json``, wandb's offline runs and the CSV and TensorBoard
-    loggers' folders of its name (``exp_name``, else the run dir's name). Other files stay, in
-    those folders too, and a folder is removed only when that leaves it empty."""
-    name = exp_name or run_dir.name
-    owned = [run_dir / n for n in RUN_OUTPUTS]
-    owned += [
-        run_dir / "checkpoints" / "last.pt.tmp",
-        run_dir / "metrics.csv.tmp",
-        run_dir / "eval.json.tmp",
-        run_dir / "csv" / name,
-        run_dir / "tensorboard" / name,
-    ]
-    owned += sorted((run_dir / "wandb").glob("offline-run-*"))
-    owned += [run_dir / "wandb" / n for n in ("latest-run", "debug.log", "debug-internal.log")]
-    for path in owned:
-        if path.is_symlink() or path.is_file():
-            path.unlink()
-        elif path.is_dir():
-            shutil.rmtree(path)
-    for folder in ("checkpoints", "wandb", "csv", "tensorboard"):
-        if (run_dir / folder).is_dir() and not any((run_dir / folder).iterdir()):
-            (run_dir / folder).rmdir()
-    if log_file.is_file():
-        log_file.write_bytes(b"")

@@ -4,6 +4,7 @@
 # python -m uav_torchrl.report outputs/experiments/fig7_task_change/<budget>
 defaults:
   - override /budget: reduced
+job: uav_torchrl.experiments.task_change.job   # a job is a chain of runs (pretraining, two fine-tuning phases), not one training run
 existing: continue             # launched again, the study keeps its finished jobs and resumes the interrupted runs
 compare_baselines: false       # each job plays the heuristics on its own evaluation episodes (task_change.json)
 compare_planner: true         # ... and the planning reference (policy=planner's defaults) beside them
@@ -28,7 +29,7 @@ hydra:
   job:
     config:
       override_dirname:
-        exclude_keys: [experiment, budget, task_change.overrides]   # a job's folder: its method and seed
+        exclude_keys: ${uav_dirname_excludes:task_change.overrides}   # a job's folder: its method and seed
   sweep:
     dir: outputs/experiments/fig7_task_change/${trainer.name}
   sweeper:
