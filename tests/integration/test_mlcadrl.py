@@ -103,9 +103,10 @@ def test_layouts_that_do_not_fit_are_clear_errors(tmp_path):
     with pytest.raises(ValueError, match=r"trainer.num_envs=5 out of range: allowed "
                        r"tasks_per_iteration x trajectories = 6"):  # fmt: skip
         run(tmp_path, "trainer.num_envs=5", "trainer.frames_per_batch=50")
-    with pytest.raises(ValueError, match=r"trainer.total_frames=200 out of range: allowed a "
-                       r"multiple of the 120 frames"):  # fmt: skip
-        run(tmp_path, "trainer.total_frames=200")
+    with pytest.raises(ValueError, match=r"trainer.total_frames=180 is not whole iterations of "
+                       r"this agent \(2 batches of trainer.frames_per_batch=60\): allowed 120 or "
+                       r"240"):  # fmt: skip
+        run(tmp_path, "trainer.total_frames=180")
     with pytest.raises(ValueError, match=r"agent.tasks.n_max=6 out of range"):
         run(tmp_path, "agent.tasks.n_max=6")
     with pytest.raises(ValueError, match=r"trainer.eval_episodes=3 out of range: allowed a "

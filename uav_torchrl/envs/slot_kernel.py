@@ -1,6 +1,11 @@
 """The fused CPU slot (``UAVDataCollectionEnv(kernel="cpp")``): ``slot_kernel.cpp``, built on
-first use with ``torch.utils.cpp_extension`` (about a minute; PyTorch caches the build under
-``TORCH_EXTENSIONS_DIR``, by default ``~/.cache/torch_extensions``).
+first use with ``torch.utils.cpp_extension`` (about a minute, with a log line saying so).
+
+The build lives in torch's extension cache (``TORCH_EXTENSIONS_DIR``, by default
+``~/.cache/torch_extensions``) in a folder named by a hash of the source, the build flags and
+the Python and torch versions (:func:`build_dir`), which holds its own copy of the source: every
+checkout of the same source shares one build, and another version of the source gets its own
+instead of rebuilding over it.
 
 :func:`step` has the signature and results of :func:`uav_torchrl.envs.dynamics.step`, the
 reference it is tested against; it runs the whole slot as one loop over the batch (threads from
@@ -10,7 +15,10 @@ torch's intra-op pool), writing every output once.
 from __future__ import annotations
 
 import functools
+import hashlib
+import logging
 import os
+import sys
 from pathlib import Path
 from types import ModuleType
 
@@ -21,6 +29,10 @@ from uav_torchrl.envs import physics
 from uav_torchrl.envs.dynamics import State
 
 _SOURCE = Path(__file__).with_name("slot_kernel.cpp")
+# OpenMP gives at::parallel_for its threads; no errno lets sqrt be one instruction
+_CFLAGS = ("-O3", "-fopenmp", "-fno-math-errno")
+_LDFLAGS = ("-fopenmp",)
+log = logging.getLogger(__name__)
 
 # The constants in the order of the kernel's ``Const`` enum, after the two link powers (sensor,
 # UAV): names of :func:`dynamics.constants`, then of :class:`physics.Physics` attributes.
@@ -43,20 +55,39 @@ _STATE_KEYS = (
 )  # fmt: skip
 
 
+def build_dir(source: Path = _SOURCE) -> tuple[Path, str]:
+    """The folder the extension of ``source`` is built in and the extension's name, both keyed
+    by a hash of the source's text, the build flags and the Python and torch versions."""
+    from torch.utils import cpp_extension
+
+    key = repr((_CFLAGS, _LDFLAGS, sys.version_info[:2], torch.__version__)).encode()
+    digest = hashlib.sha256(source.read_bytes() + key).hexdigest()[:16]
+    name = f"uav_torchrl_slot_kernel_{digest}"
+    root = os.environ.get("TORCH_EXTENSIONS_DIR") or cpp_extension.get_default_build_root()
+    return Path(root) / name, name
+
+
 @functools.cache
-def load() -> ModuleType:
-    """Builds (first time) and imports the extension."""
+def load(source: Path = _SOURCE) -> ModuleType:
+    """Builds (the first time for this version of ``source``) and imports the extension."""
     import ninja  # the pinned build tool; its directory need not be on PATH (e.g. no venv)
     from torch.utils import cpp_extension
 
     if ninja.BIN_DIR not in os.environ.get("PATH", "").split(os.pathsep):
         os.environ["PATH"] = ninja.BIN_DIR + os.pathsep + os.environ.get("PATH", "")
-
+    folder, name = build_dir(source)
+    copy = folder / source.name  # the same path for every checkout: ninja sees one build
+    if not copy.is_file():
+        folder.mkdir(parents=True, exist_ok=True)
+        tmp = folder / f"{source.name}.{os.getpid()}.tmp"
+        tmp.write_bytes(source.read_bytes())
+        os.replace(tmp, copy)
+    if not (folder / f"{name}.so").is_file():
+        log.warning("building the fused C++ slot kernel in %s (about a minute, once for this "
+                    "version of %s)", folder, source.name)  # fmt: skip
     return cpp_extension.load(
-        name="uav_torchrl_slot_kernel", sources=[str(_SOURCE)],
-        # OpenMP gives at::parallel_for its threads; no errno lets sqrt be one instruction
-        extra_cflags=["-O3", "-fopenmp", "-fno-math-errno"], extra_ldflags=["-fopenmp"],
-        verbose=False,
+        name=name, sources=[str(copy)], build_directory=str(folder),
+        extra_cflags=list(_CFLAGS), extra_ldflags=list(_LDFLAGS), verbose=False,
     )  # fmt: skip
 
 

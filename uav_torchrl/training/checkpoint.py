@@ -16,6 +16,7 @@ from uav_torchrl.components import upgraded
 
 FORMAT = "uav_torchrl-checkpoint-v1"
 REQUIRED = ("format", "iteration", "frames", "agent", "rng", "config")
+SHOWN_JOBS = 5  # job dirs a "this is a sweep's dir" error names
 
 
 class CheckpointError(ValueError):
@@ -82,6 +83,14 @@ def load_checkpoint(path: Path) -> dict[str, Any]:
     agent config reads as today's (:func:`uav_torchrl.components.upgraded`), so a run from
     before the agents' components resumes, and compares with a composed config, as a new one."""
     if not path.is_file():
+        run_dir = path.parents[1] if path.parent.name == "checkpoints" else path.parent
+        jobs = sorted(p.parents[1].name for p in run_dir.glob("*/checkpoints/last.pt"))
+        if jobs:  # a sweep's dir: its job folders are the run dirs
+            shown = ", ".join(jobs[:SHOWN_JOBS]) + (", ..." if len(jobs) > SHOWN_JOBS else "")
+            raise CheckpointError(
+                f"{run_dir} is a sweep's dir, not a run's: give one of its job dirs, quoted as "
+                f"'<key>=\"{run_dir}/<job>\"' (a job's name holds = and ,): {shown}"
+            )
         raise CheckpointError(
             f"checkpoint {path} does not exist: give a train run's dir (it holds "
             "checkpoints/last.pt once the run has written its first checkpoint)"

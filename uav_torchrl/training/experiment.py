@@ -4,6 +4,11 @@ the phases of a meta-iteration for MLCADRL; see :class:`~uav_torchrl.agents.base
 
 It is the only training code that reads Hydra's config; everything it calls takes typed
 arguments. ``resume=RUN_DIR`` continues the run kept in that dir from ``checkpoints/last.pt``.
+
+Every evaluation during training logs one line (frames, the evaluated and the training return or
+cost): the run's log and console show its progress. ``trainer.progress`` adds a progress bar
+when stderr is a terminal (the lines then print above it); redirected to a file, the lines
+alone are the progress.
 """
 
 from __future__ import annotations
@@ -11,11 +16,13 @@ from __future__ import annotations
 import functools
 import importlib.util
 import json
+import logging
 import math
 import signal
+import sys
 import time
 from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from contextlib import contextmanager, nullcontext
 from pathlib import Path
 from typing import Any
 
@@ -27,6 +34,7 @@ from torch import Tensor
 from torchrl.collectors import Collector
 from torchrl.envs import EnvBase, RewardSum, TransformedEnv
 from tqdm import tqdm
+from tqdm.contrib.logging import logging_redirect_tqdm
 
 from uav_torchrl.components import make_agent
 from uav_torchrl.envs import UAVDataCollectionEnv
@@ -56,6 +64,8 @@ from uav_torchrl.training.evaluation import evaluation_report
 from uav_torchrl.training.logging import MetricsLogger, make_backend, read_rows, write_whole
 from uav_torchrl.training.resume import ABSENT, RESUMABLE, checkpoint_path
 
+log = logging.getLogger(__name__)
+
 EPISODE_REWARD = "episode_reward"
 # Diagnostics that are NaN by definition in some batches (a constant critic target).
 MAY_BE_NAN = {"loss/explained_variance"}
@@ -76,6 +86,12 @@ def collection_env(env_cfg: DictConfig, num_envs: int, seed: int, device: str) -
 def with_episode_return(env: EnvBase) -> EnvBase:
     """``env`` with the running episode return (``episode_reward``) that the metrics read."""
     return TransformedEnv(env, RewardSum(in_keys=[K.REWARD], out_keys=[EPISODE_REWARD]))
+
+
+def whole(total: int, step: int) -> str:
+    """The budgets next to ``total`` that are whole multiples of ``step``: ``3000 or 6000``."""
+    below = total // step * step
+    return " or ".join(str(v) for v in (below, below + step) if v > 0)
 
 
 def fresh_networks(agent_cfg: DictConfig, checkpoint: dict | None) -> dict[str, Any]:
@@ -132,11 +148,12 @@ class Experiment:
             raise ConfigError("trainer.collector", self.cfg.trainer.collector,
                               f"single for agent={self.name} (it sets the training envs' "
                               "tasks between batches, which workers would not see)")  # fmt: skip
-        per_iteration = self.cfg.trainer.frames_per_batch * self.agent.batches_per_iteration
-        if self.agent.batches_per_iteration > 1 and self.cfg.trainer.total_frames % per_iteration:
-            raise ConfigError("trainer.total_frames", self.cfg.trainer.total_frames,
-                              f"a multiple of the {per_iteration} frames of one iteration of "
-                              "this agent")  # fmt: skip
+        t, batches = self.cfg.trainer, self.agent.batches_per_iteration
+        if batches > 1 and t.total_frames % (batches * t.frames_per_batch):
+            raise ConfigError("trainer.total_frames", t.total_frames,
+                              whole(t.total_frames, batches * t.frames_per_batch),
+                              f"is not whole iterations of this agent ({batches} batches of "
+                              f"trainer.frames_per_batch={t.frames_per_batch})")  # fmt: skip
         self.agent.setup_evaluation(self.eval_env)
         if checkpoint is not None:
             self._restore_progress(checkpoint)
@@ -169,6 +186,10 @@ class Experiment:
                 "trainer.frames_per_batch", t.frames_per_batch,
                 f"a multiple of trainer.num_envs={t.num_envs}",
             )  # fmt: skip
+        if t.total_frames % t.frames_per_batch:  # the collector would round up, past the budget
+            raise ConfigError("trainer.total_frames", t.total_frames,
+                              whole(t.total_frames, t.frames_per_batch), "is not whole batches "
+                              f"of trainer.frames_per_batch={t.frames_per_batch}")  # fmt: skip
         for name in ("stagger", "compile_policy", "progress", "eval_at_start"):
             check_bool(f"trainer.{name}", t.get(name, False))
         check_choice("trainer.collector", t.get("collector", "single"), COLLECTORS)
@@ -331,8 +352,9 @@ class Experiment:
         and returns None (:attr:`stopped_by` is the signal); a non-finite policy or loss raises
         :class:`~uav_torchrl.errors.TrainingDivergedError`, keeping the last good checkpoint."""
         t = self.cfg.trainer
-        bar = tqdm(total=t.total_frames, initial=self.frames, disable=not t.get("progress", True),
-                   unit="frames", dynamic_ncols=True)  # fmt: skip
+        shown = t.get("progress", True) and sys.stderr.isatty()  # in a file: the lines alone
+        bar = tqdm(total=t.total_frames, initial=self.frames, disable=not shown, unit="frames",
+                   dynamic_ncols=True)  # fmt: skip
         if self.iteration == 0 and not self.logger.rows:
             if self.agent.pretraining_frames:  # the warm-started policy, at its frames
                 self.logger.log(self.frames, 0, {**self.agent.pretraining_metrics,
@@ -341,8 +363,10 @@ class Experiment:
                 self.logger.log(0, 0, self._evaluate(prefix="eval/"))  # the policy before training
         self._time["since"] = time.perf_counter()
         start = time.perf_counter()
+        above_bar = logging_redirect_tqdm() if shown else nullcontext()
         try:
-            with self._stop_signals(), ray_worker_errors(lambda: self.stopped_by is not None):
+            stopping = ray_worker_errors(lambda: self.stopped_by is not None)
+            with self._stop_signals(), above_bar, stopping:
                 for batch in self._batches() if self.frames < t.total_frames else ():
                     self._time["collect"] += time.perf_counter() - self._time.pop("since")
                     done = self._consume(batch, start, bar)
@@ -393,9 +417,19 @@ class Experiment:
         shown = {k.split("/")[1]: f"{metrics[k]:.3g}" for k in ("train/return", "eval/cost")
                  if k in metrics}  # fmt: skip
         bar.set_postfix(shown)
+        if self.iteration % t.eval_interval == 0:
+            self._progress_line(metrics)
         if self.stopped_by is not None or self.iteration % t.checkpoint_interval == 0:
             self._checkpoint()
         return True
+
+    def _progress_line(self, metrics: dict[str, float]) -> None:
+        """One log line of an evaluation: ``iteration 10, 20000/300000 frames, 35 s: eval/cost
+        1400.2, train/return -1500.3``."""
+        keys = ("eval/cost", "eval/return", "train/return")
+        values = ", ".join(f"{k} {metrics[k]:.1f}" for k in keys if k in metrics)
+        log.info("iteration %d, %d/%d frames, %.0f s: %s", self.iteration, self.frames,
+                 self.cfg.trainer.total_frames, metrics["time/elapsed"], values)  # fmt: skip
 
     def _check_finite(self, metrics: dict[str, float]) -> None:
         """Stops the run before anything of a non-finite update is logged or checkpointed."""

@@ -2,9 +2,9 @@
 
 Metric names are stable across agents (``train/``, ``loss/``, ``eval/``, ``time/``) and are
 logged against collected frames. ``logger=wandb`` runs wandb offline with every file under the
-run dir; ``logger=csv`` uses TorchRL's CSVLogger; ``logger=tensorboard`` TorchRL's
-TensorboardLogger (event files under ``<run dir>/tensorboard``); ``logger=none`` keeps only
-``metrics.csv``.
+run dir; ``logger=csv`` uses TorchRL's CSVLogger (in ``<run dir>/csv/<run name>/``);
+``logger=tensorboard`` TorchRL's TensorboardLogger (event files in
+``<run dir>/tensorboard/<run name>/``); ``logger=none`` keeps only ``metrics.csv``.
 """
 
 from __future__ import annotations

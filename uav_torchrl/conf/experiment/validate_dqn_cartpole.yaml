@@ -28,7 +28,7 @@ agent:
     n_steps: 1
 trainer:
   name: validation
-  total_frames: 50000
+  total_frames: 50176          # the Zoo's 50k steps in whole batches (196 of 256 frames)
   frames_per_batch: 256        # the Zoo's train_freq
   num_envs: 4                  # the Zoo: 1
   stagger: false

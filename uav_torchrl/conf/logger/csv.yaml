@@ -1,3 +1,3 @@
-# TorchRL's CSVLogger under <run dir>/csv (metrics.csv is written in any case).
+# TorchRL's CSVLogger in <run dir>/csv/<run name>/ (metrics.csv is written in any case).
 backend: csv
 name: null

@@ -1,3 +1,3 @@
-# TorchRL's TensorboardLogger: event files under <run dir>/tensorboard (`tensorboard --logdir outputs`).
+# TorchRL's TensorboardLogger: event files in <run dir>/tensorboard/<run name>/ (`tensorboard --logdir outputs`).
 backend: tensorboard
 name: null                   # run name; null = the run dir's name
