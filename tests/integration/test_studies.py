@@ -238,7 +238,8 @@ def test_each_multi_sync_worker_draws_its_own_random_numbers_from_the_runs_seed(
      ("agent=cadrl_dr", "trainer.collector")],
 )  # fmt: skip
 def test_a_collector_setting_that_cannot_work_is_an_error_naming_it(tmp_path, override, field):
-    base = [o for o in TINY if "agent=" not in override or not o.startswith("env.")]  # N = 20
+    # another agent: N = 20 and that agent's own smoke budget (whole batches of its envs)
+    base = [o for o in TINY if "agent=" not in override or not o.startswith(("env.", "trainer."))]
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
         overrides = ["trainer=smoke", *base, "logger=none", "trainer.collector=multi_sync"]
         cfg = compose("config", overrides=[*overrides, *override.split()])

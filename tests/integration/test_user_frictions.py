@@ -81,7 +81,7 @@ def test_the_docs_say_where_tensorboards_files_are(tmp_path):
     assert out.returncode == 0, out.stderr[-3000:]
     (events,) = (tmp_path / "x").rglob("events.out.tfevents.*")
     assert events.parent == tmp_path / "x" / "tensorboard" / "x"  # the run's name: its dir's
-    said = [m for doc in DOCS for m in re.findall(r"<run dir>/tensorboard[^\s`,)]*",
+    said = [m for doc in DOCS for m in re.findall(r"`(<run dir>/tensorboard[^`]*)`",
                                                   doc.read_text())]  # fmt: skip
     assert said, "no doc says where logger=tensorboard writes"
     assert set(said) == {"<run dir>/tensorboard/<run name>/"}, said
