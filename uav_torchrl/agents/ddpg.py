@@ -222,6 +222,7 @@ class DDPG(OffPolicyAgent):
         self.actor_network = TensorDictSequential(head, one_hot)
         self.noise = schedule(spec=unit_box(2, device), action_key=MOVE_UNIT, device=device)
         self.buffer_keys = (RELAXED, K.SCHEDULE_MASK, ("next", K.SCHEDULE_MASK))
+        self.sample_ahead = False  # the loss draws Gumbel noise between the minibatches
         return TensorDictSequential(head, self.noise, one_hot, decode), decoder.size
 
     def _uav_critic(self, cfg, obs_dim: int, size: int, cells: list[int], activation: str,

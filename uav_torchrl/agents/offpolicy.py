@@ -8,11 +8,18 @@ carries over to the next batch), each on a sampled minibatch, followed by a targ
 update. Exploration modules anneal with the collected frames. The checkpoint keeps the modules
 (target networks and exploration state included), the optimizers, the buffer and the counters,
 so a resumed run continues exactly.
+
+The update's fixed costs are kept near its arithmetic (docs/benchmarks.md, "Off-policy
+training speed"): the minibatches of a batch come from one ``ReplayBuffer.sample`` call
+(:meth:`OffPolicyAgent.minibatches`), the gradients are clipped with two foreach calls
+(:func:`clip_grad_norm`) and TorchRL's ``SoftUpdate`` steps as one foreach lerp
+(:func:`~uav_torchrl.objectives.target.target_step`); each gives the same numbers as the call it
+replaces.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from functools import partial
 from typing import Any
 
@@ -27,6 +34,7 @@ from uav_torchrl.agents.base import Agent
 from uav_torchrl.components import build
 from uav_torchrl.envs import keys as K
 from uav_torchrl.errors import check_number, config_scope
+from uav_torchrl.objectives.target import target_step
 
 # What every transition carries besides the agent's own keys.
 TRANSITION_KEYS = [
@@ -100,6 +108,18 @@ def n_step_transitions(multi_step: MultiStep, batch: TensorDictBase) -> TensorDi
     return out
 
 
+def clip_grad_norm(parameters: list[Tensor], max_norm: float) -> None:
+    """``torch.nn.utils.clip_grad_norm_(parameters, max_norm)`` on one device and dtype, with the
+    same arithmetic (the norm of the per-tensor norms, scaled by ``min(max_norm / (norm + 1e-6),
+    1)``) and bit for bit its result: its grouping by device and dtype and its checks cost twice
+    the arithmetic at these sizes (0.19 ms against 0.07 ms on CartPole's Q-network here)."""
+    grads = [p.grad for p in parameters if p.grad is not None]
+    if not grads:
+        return
+    norm = torch.linalg.vector_norm(torch.stack(torch._foreach_norm(grads, 2.0)), 2.0)
+    torch._foreach_mul_(grads, torch.clamp(max_norm / (norm + 1e-6), max=1.0))
+
+
 class OffPolicyAgent(Agent):
     """Base class of the replay-buffer agents.
 
@@ -107,7 +127,8 @@ class OffPolicyAgent(Agent):
     implement :meth:`learn` (one gradient update on a sampled minibatch, through
     :meth:`_optimize`, which also updates the targets) and :meth:`optimizers`; they list in
     ``buffer_keys`` what their loss reads besides :data:`TRANSITION_KEYS`, and in
-    ``exploration`` the modules whose ``step(frames)`` anneals their noise.
+    ``exploration`` the modules whose ``step(frames)`` anneals their noise. A subclass whose
+    loss draws random numbers sets ``sample_ahead`` False (:meth:`minibatches`).
 
     Args of :meth:`_setup_replay` (the ``agent.replay`` options):
         buffer_size: transitions the buffer holds (the oldest are overwritten).
@@ -122,6 +143,7 @@ class OffPolicyAgent(Agent):
 
     buffer_keys: tuple = ()
     exploration: tuple[nn.Module, ...] = ()
+    sample_ahead: bool = True
 
     def _setup_learning(self, policy: nn.Module, target: Callable[..., Any],
                         max_grad_norm: float, replay: dict, gamma: float,
@@ -133,6 +155,7 @@ class OffPolicyAgent(Agent):
         self._policy, self.max_grad_norm = policy, max_grad_norm
         with config_scope("target"):
             self.target = target(self.loss)
+        self._target_step = target_step(self.target)
         with config_scope("replay"):
             self._setup_replay(**replay, gamma=gamma, device=device)
 
@@ -152,7 +175,7 @@ class OffPolicyAgent(Agent):
         self.buffer = ReplayBuffer(
             storage=LazyTensorStorage(buffer_size, device=device), batch_size=batch_size
         )
-        self.warmup_frames, self.utd_ratio = warmup_frames, utd_ratio
+        self.batch_size, self.warmup_frames, self.utd_ratio = batch_size, warmup_frames, utd_ratio
         self.reward_scale = reward_scale
         # n-step returns (TorchRL MultiStep): the losses' TD(0) targets discount by
         # gamma ** steps_to_next_obs
@@ -174,10 +197,13 @@ class OffPolicyAgent(Agent):
         for opt in optimizers:
             opt.zero_grad(set_to_none=True)
         loss.backward()
+        self._step_optimizers(optimizers)
+        self._target_step()
+
+    def _step_optimizers(self, optimizers: list[torch.optim.Optimizer]) -> None:
         for opt in optimizers:
-            torch.nn.utils.clip_grad_norm_(opt.param_groups[0]["params"], self.max_grad_norm)
+            clip_grad_norm(opt.param_groups[0]["params"], self.max_grad_norm)
             opt.step()
-        self.target.step()
 
     def exploration_metrics(self) -> dict[str, float]:
         """The exploration noise now: ``train/epsilon`` and ``train/sigma`` of the exploration
@@ -190,23 +216,46 @@ class OffPolicyAgent(Agent):
                     out[name] = float(value)
         return out
 
-    def update(self, batch: TensorDictBase) -> dict[str, float]:
-        """Stores the batch, anneals the exploration and makes the updates now due."""
+    def store(self, batch: TensorDictBase) -> int:
+        """Puts a collected ``[B, T]`` batch into the buffer as transitions (n-step ones with
+        ``n_steps > 1``; the rewards scaled by ``reward_scale``); returns their count."""
         keys = [*TRANSITION_KEYS, *self.buffer_keys]
         if self.multi_step is not None:
             batch, keys = n_step_transitions(self.multi_step, batch), [*keys, STEPS]
         data = batch.reshape(-1).select(*keys).detach()
         data.set(("next", K.REWARD), data.get(("next", K.REWARD)) * self.reward_scale)
         self.buffer.extend(data)
-        frames = data.numel()
+        return data.numel()
+
+    def minibatches(self, n: int) -> Iterator[TensorDictBase]:
+        """``n`` minibatches of ``batch_size`` transitions drawn uniformly from the buffer.
+
+        With ``sample_ahead`` (the default) they are the views of one ``ReplayBuffer.sample`` of
+        ``n * batch_size`` rows: a ``sample`` call costs 0.2-0.35 ms here whatever its size
+        (sampler, storage, collate), as much as the optimizer step. TorchRL's uniform sampler
+        draws its indices with one ``torch.randint`` call, which gives the same numbers for
+        ``n * batch_size`` indices at once as for ``n`` calls of ``batch_size``: the minibatches
+        are those of ``n`` ``sample`` calls as long as nothing draws random numbers between the
+        updates, which a loss that does (DDPG's Gumbel one-hots) says with ``sample_ahead``
+        False, and then gets one ``sample`` call per update."""
+        if n <= 0:
+            return iter(())
+        if not self.sample_ahead:
+            return (self.buffer.sample() for _ in range(n))
+        return iter(self.buffer.sample(n * self.batch_size).split(self.batch_size))
+
+    def update(self, batch: TensorDictBase) -> dict[str, float]:
+        """Stores the batch, anneals the exploration and makes the updates now due."""
+        frames = self.store(batch)
         self.frames_seen += frames
         for module in self.exploration:
             if callable(getattr(module, "step", None)):
                 module.step(frames)
         learning = int(self.frames_seen) - self.warmup_frames
         due = int(self.utd_ratio * learning) if learning >= 0 else 0
-        losses = [self.learn(self.buffer.sample()) for _ in range(due - int(self.updates_done))]
-        self.updates_done.fill_(max(due, int(self.updates_done)))
+        done = int(self.updates_done)
+        losses = [self.learn(sample) for sample in self.minibatches(due - done)]
+        self.updates_done.fill_(max(due, done))
         metrics = {
             "train/buffer_frames": float(len(self.buffer)),
             "train/updates": float(self.updates_done),
