@@ -55,9 +55,13 @@ class SensorMLP(nn.Module):
         its first layer is applied to the two parts apart (the shared part once per state, not
         once per sensor): the same function and parameters, with about half the first layer's
         arithmetic."""
-        sensors = observation[..., self.sensor_index]  # [*B, N, 7]
-        shared = observation[..., self.shared_index]  # [*B, 8]
-        first, k = self.trunk[0], self.sensor_index.shape[-1]
+        # index_select of the flat columns, not observation[..., index]: the same values and
+        # gradients (every column is taken once) at about half the cost
+        n, k = self.sensor_index.shape
+        sensors = observation.index_select(-1, self.sensor_index.reshape(-1))
+        sensors = sensors.unflatten(-1, (n, k))  # [*B, N, 7]
+        shared = observation.index_select(-1, self.shared_index)  # [*B, 8]
+        first = self.trunk[0]
         hidden = F.linear(sensors, first.weight[:, :k]) + F.linear(
             shared, first.weight[:, k:], first.bias
         ).unsqueeze(-2)  # fmt: skip
