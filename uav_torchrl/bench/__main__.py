@@ -1,10 +1,13 @@
 """``python -m uav_torchrl.bench env [--batch-sizes ...] [--kernels ...] [--seconds S]
-[--write FILE]`` or ``python -m uav_torchrl.bench meta [--json PATH] [--write FILE]``.
+[--write FILE]``, ``python -m uav_torchrl.bench meta [--json PATH] [--write FILE]`` or
+``python -m uav_torchrl.bench offpolicy [--frames N] [--uav-frames N] [--json PATH]
+[--write FILE]``.
 
 ``env`` prints a markdown table of env-steps/s, ``meta`` MLCADRL's cost per meta-iteration
-(:mod:`uav_torchrl.bench.meta`); ``--write`` replaces the section between
-``<!-- bench:<what>:start -->`` and ``<!-- bench:<what>:end -->`` of FILE with it, ``--json``
-writes the measurements.
+(:mod:`uav_torchrl.bench.meta`), ``offpolicy`` the off-policy agents' frames/s beside
+Stable-Baselines3's DQN (:mod:`uav_torchrl.bench.offpolicy`); ``--write`` replaces the section
+between ``<!-- bench:<what>:start -->`` and ``<!-- bench:<what>:end -->`` of FILE with it,
+``--json`` writes the measurements.
 """
 
 from __future__ import annotations
@@ -19,7 +22,7 @@ from pathlib import Path
 
 import torch
 
-from uav_torchrl.bench import meta
+from uav_torchrl.bench import meta, offpolicy
 from uav_torchrl.bench.env_throughput import run
 from uav_torchrl.utils import tune_allocator
 
@@ -93,7 +96,7 @@ def write_section(path: Path, section: str, what: str = "env",
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="python -m uav_torchrl.bench")
-    parser.add_argument("what", choices=["env", "meta"], help="what to benchmark")
+    parser.add_argument("what", choices=["env", "meta", "offpolicy"], help="what to benchmark")
     parser.add_argument("--batch-sizes", type=int, nargs="+", default=[1, 64, 1024, 4096, 16384])
     parser.add_argument("--seconds", type=float, default=3.0, help="time per measurement")
     parser.add_argument("--device", default="cpu")
@@ -102,10 +105,22 @@ def main(argv: list[str] | None = None) -> None:
                         help="env kernels to measure (cpp only on --device cpu)")  # fmt: skip
     parser.add_argument("--write", type=Path, help="markdown file whose bench section to update")
     parser.add_argument("--json", type=Path, help="meta: write the measurements as JSON")
-    parser.add_argument("--repeats", type=int, default=3, help="meta: repeats (medians)")
+    parser.add_argument("--repeats", type=int, default=3, help="meta, offpolicy: repeats (medians)")
+    parser.add_argument("--frames", type=int, default=50_000, help="offpolicy: CartPole frames")
+    parser.add_argument("--uav-frames", type=int, default=20_000,
+                        help="offpolicy: frames of each UAV agent's run")  # fmt: skip
     args = parser.parse_args(argv)
     tuned = tune_allocator()
     command = "python -m uav_torchrl.bench " + shlex.join(sys.argv[1:] if argv is None else argv)
+    if args.what == "offpolicy":
+        results = offpolicy.run(args.frames, args.repeats, args.uav_frames)
+        section = offpolicy.markdown(results, command, f"{date.today().isoformat()}, {machine()}")
+        print(section)
+        if args.json:
+            args.json.write_text(json.dumps(results, indent=2))
+        if args.write:
+            write_section(args.write, section, "offpolicy", "Off-policy training speed (issue 29)")
+        return
     if args.what == "meta":
         results = meta.run(repeats=args.repeats, device=args.device)
         section = meta.markdown(results, command, f"{date.today().isoformat()}, {machine()}")
