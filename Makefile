@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 TEST_WORKERS ?= auto  # pytest-xdist processes for make test (auto: one per core; 0: in this process)
 
-.PHONY: install test test-slow lint format bench bench-meta train baselines figures clean
+.PHONY: install test test-slow lint format bench bench-meta bench-offpolicy train baselines figures clean
 
 $(STAMP): pyproject.toml Makefile
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -33,6 +33,10 @@ bench: install  ## env throughput vs a single-env numpy loop; updates docs/bench
 
 bench-meta: install  ## MLCADRL's meta-iteration at the paper's sizes; updates docs/benchmarks.md
 	$(PY) -m uav_torchrl.bench meta --json docs/bench_meta.json --write docs/benchmarks.md
+
+bench-offpolicy: install  ## DQN beside Stable-Baselines3's on CartPole (Zoo settings) and the UAV off-policy agents' frames/s; updates docs/benchmarks.md (about 15 min)
+	$(PY) -m pip install --quiet --disable-pip-version-check -e '.[bench]'
+	OMP_NUM_THREADS=1 $(PY) -m uav_torchrl.bench offpolicy --json docs/bench_offpolicy.json --write docs/benchmarks.md
 
 train: install  ## the main job: CADRL warm-started from the AoI heuristic (agent=cadrl_warm), evaluated beside the AoI heuristics, the planner and random
 	$(PY) -m uav_torchrl.train agent=cadrl_warm

@@ -3,7 +3,8 @@
 Every part a researcher replaces is a config node with a ``_target_`` (the project's factory by
 default): the agent (``agent._target_``), and inside it the critic network (``agent.critic``),
 the actor's trunk and heads (``agent.actor.trunk``, ``agent.actor.heads.continuous|categorical``),
-the update rule (``agent.loss``), the exploration modules (``agent.exploration``, P-DQN's
+the update rule (``agent.loss``: CADRL's rule, or the off-policy agents' TorchRL loss), the
+exploration modules (``agent.exploration``, P-DQN's
 ``agent.parameter_noise``) and the target-network updater (``agent.target``). The env
 (``env._target_``) and the evaluated policy (``policy._target_``) are nodes of their own.
 
@@ -27,7 +28,7 @@ from collections.abc import Callable, Mapping
 from functools import partial
 from typing import Any
 
-from hydra.utils import instantiate
+from hydra.utils import get_object, instantiate
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import MissingMandatoryValue
 
@@ -101,11 +102,34 @@ def with_implied_partials(agent_cfg: DictConfig) -> DictConfig:
     return cfg
 
 
+def check_targets(node: Any, field: str) -> None:
+    """Raises a :class:`~uav_torchrl.errors.ConfigError` naming ``<field>.<path>._target_`` for
+    the first ``_target_`` under ``node`` that cannot be imported (Hydra's own error is several
+    lines and names the key within the node it was building)."""
+    if isinstance(node, DictConfig):
+        target = node.get("_target_")
+        if isinstance(target, str):
+            try:
+                get_object(target)
+            except ImportError as err:
+                reason = str(err.__cause__ or err).splitlines()[-1]
+                raise ConfigError(f"{field}._target_", target, "an importable class or "
+                                  "function (its package installed or on sys.path)",
+                                  f"cannot be imported ({reason})") from err  # fmt: skip
+        for key in node:
+            check_targets(node[key], f"{field}.{key}")
+    elif OmegaConf.is_list(node):
+        for i, item in enumerate(node):
+            check_targets(item, f"{field}.{i}")
+
+
 def make_agent(agent_cfg: DictConfig, **arguments: Any) -> Any:
     """The agent of ``agent_cfg`` (its ``_target_`` called with ``arguments``: ``env``,
     ``device``, ...), its components built as :func:`with_implied_partials` says; a
     :class:`~uav_torchrl.errors.ConfigError` raised inside names its field under ``agent.``,
-    as does a mandatory value left out (``agent=tlcadrl`` without ``agent.init_from``)."""
+    as do a mandatory value left out (``agent=tlcadrl`` without ``agent.init_from``) and a
+    ``_target_`` that cannot be imported (:func:`check_targets`)."""
+    check_targets(agent_cfg, "agent")
     with config_scope("agent"):
         try:
             return instantiate(with_implied_partials(agent_cfg), **arguments)
@@ -134,13 +158,30 @@ _LEGACY_EXPLORATION = {
 }
 
 
+# The off-policy agents' losses before agent.loss was their node: its _target_, and the agent's
+# keys that moved into it with the defaults they had.
+_LEGACY_LOSS = {
+    "uav_torchrl.agents.dqn.DQN": (
+        "torchrl.objectives.DQNLoss",
+        {"double_dqn": True, "loss_function": "smooth_l1"},
+    ),
+    "uav_torchrl.agents.ddpg.DDPG": ("torchrl.objectives.DDPGLoss", {"loss_function": "l2"}),
+    "uav_torchrl.agents.pdqn.PDQN": (
+        "uav_torchrl.objectives.pdqn.PDQNLoss",
+        {"loss_function": "smooth_l1"},
+    ),
+}
+
+
 def upgraded(agent: dict[str, Any]) -> dict[str, Any]:
     """An agent config written before its networks and exploration were components (a
     checkpoint's), in today's form, building the same modules: ``actor.trunk_cells`` and
     ``actor.activation`` become the ``actor.trunk`` node, ``actor.scale`` / ``init_scale`` the
-    ``actor.heads`` nodes, ``critic: {cells}`` a ``make_critic`` node, and an exploration dict
-    gets its default ``_target_``. A config in today's form is returned as it is (a copy), so a
-    resumed run compares with, and rebuilds from, what a new one composes."""
+    ``actor.heads`` nodes, ``critic: {cells}`` a ``make_critic`` node, an exploration dict
+    gets its default ``_target_``, and an off-policy agent without an ``agent.loss`` node gets
+    its loss's (``double_dqn``, ``loss_function`` moving into it). A config in today's form is
+    returned as it is (a copy), so a resumed run compares with, and rebuilds from, what a new
+    one composes."""
     agent = copy.deepcopy(agent)
     actor, critic = agent.get("actor"), agent.get("critic")
     if agent.get("_target_") in _ACTOR_CRITIC_AGENTS and isinstance(actor, dict):
@@ -162,4 +203,8 @@ def upgraded(agent: dict[str, Any]) -> dict[str, Any]:
         node = agent.get(key)
         if isinstance(node, dict) and "_target_" not in node:
             agent[key] = {"_target_": f"uav_torchrl.agents.offpolicy.{target}", **node}
+    loss = _LEGACY_LOSS.get(agent.get("_target_"))
+    if loss is not None and "loss" not in agent:  # its keys (and their old defaults) move in
+        target, keys = loss
+        agent["loss"] = {"_target_": target, **{k: agent.pop(k, v) for k, v in keys.items()}}
     return agent

@@ -7,11 +7,13 @@ import json
 import pytest
 import torch
 from hydra import compose, initialize_config_dir
+from torchrl.objectives import DDPGLoss, DQNLoss
 
 from tests.conftest import CONF_DIR
 from uav_torchrl.envs.platform import ENV_ID as PLATFORM
 from uav_torchrl.errors import ConfigError, user_error
 from uav_torchrl.modules.hybrid import SensorScores
+from uav_torchrl.objectives.pdqn import PDQNLoss
 from uav_torchrl.training.experiment import Experiment
 from uav_torchrl.training.logging import read_rows
 
@@ -206,3 +208,78 @@ def test_an_agent_on_a_space_it_cannot_act_in_is_one_line(tmp_path):
     assert isinstance(found, ValueError) and "agent=dqn acts in a Discrete action space" in str(
         found
     )
+
+
+# -- agent.loss: the off-policy losses as _target_ nodes -----------------------------------------
+class _Counting:
+    """A user's loss subclass: its own option (``scale``, multiplying every ``loss*`` term) and
+    a count of its forward calls, to show that it is what the agent trained with."""
+
+    def __init__(self, *args, scale: float = 1.0, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self.scale, self.calls = scale, 0
+
+    def forward(self, tensordict):
+        self.calls += 1
+        out = super().forward(tensordict)
+        for key in [k for k in out.keys() if k.startswith("loss")]:  # noqa: SIM118 (a TensorDict iterates its batch)
+            out.set(key, out.get(key) * self.scale)
+        return out
+
+
+class CountingDQNLoss(_Counting, DQNLoss):
+    pass
+
+
+class CountingDDPGLoss(_Counting, DDPGLoss):
+    pass
+
+
+class CountingPDQNLoss(_Counting, PDQNLoss):
+    pass
+
+
+USER_LOSSES = {"dqn": CountingDQNLoss, "ddpg": CountingDDPGLoss, "pdqn": CountingPDQNLoss}
+
+
+@pytest.mark.parametrize("agent", sorted(USER_LOSSES))
+def test_a_users_loss_subclass_by_target_is_the_loss_trained(tmp_path, agent):
+    cls = USER_LOSSES[agent]
+    base = run(tmp_path, agent, "trainer.total_frames=2000", name="base")
+    base.run()
+    user = run(tmp_path, agent, "trainer.total_frames=2000",
+               f"agent.loss._target_={__name__}.{cls.__name__}", "+agent.loss.scale=2.0",
+               name="user")  # fmt: skip
+    user.run()
+    assert type(user.agent.loss) is cls and user.agent.loss.scale == 2.0
+    assert user.agent.loss.calls == 250  # every update: 0.25 a frame after the 1000 of warm-up
+    mine, default = rows(tmp_path / "user")[1], rows(tmp_path / "base")[1]
+    assert mine["loss/value"] > 1.5 * default["loss/value"]  # its doubled losses were logged
+    config = torch.load(tmp_path / "user" / "checkpoints" / "last.pt", weights_only=True)["config"]
+    assert config["agent"]["loss"]["_target_"].endswith(cls.__name__)
+
+
+@pytest.mark.parametrize(
+    ("agent", "override", "match"),
+    [
+        ("dqn", "agent.loss._target_=torchrl.objectives.Nope",
+         r"^agent\.loss\._target_='torchrl\.objectives\.Nope' cannot be imported"),
+        ("dqn", "+agent.loss.bogus=1", r"^agent\.loss\._target_='torchrl\.objectives\..*"
+         r"DQNLoss' does not fit .*'bogus'"),
+        ("dqn", "agent.loss.loss_function=l3", r"^agent\.loss\.loss_function='l3' .*smooth_l1"),
+        ("ddpg", "agent.loss._target_=torch.nn.Identity", r"^agent\.loss\._target_="
+         r"'torch\.nn\.modules\.linear\.Identity' builds no LossModule"),
+        ("pdqn", "agent.loss.loss_function=l1", r"^agent\.loss\.loss_function='l1' .*l2"),
+    ],
+)  # fmt: skip
+def test_a_bad_loss_node_is_one_error_naming_it(tmp_path, agent, override, match):
+    with pytest.raises(ConfigError, match=match):
+        run(tmp_path, agent, override)
+
+
+def test_a_bad_loss_target_exits_2_with_one_line(tmp_path):
+    from tests.integration.test_frictions import cli, one_line_error
+
+    line = one_line_error(cli(tmp_path, "train", "agent=dqn", "trainer=smoke",
+                              "agent.loss._target_=my_ext.losses.Nope"))  # fmt: skip
+    assert line.startswith("error: agent.loss._target_='my_ext.losses.Nope' cannot be imported")

@@ -78,3 +78,39 @@ def test_meta_benchmark_section_says_which_targets_are_met(tmp_path):
     write_section(path, text.replace("a machine", "another"), "meta", "MLCADRL meta-iteration")
     assert path.read_text().count("<!-- bench:meta:start -->") == 1
     assert "another" in path.read_text() and "a machine" not in path.read_text()
+
+
+def test_the_offpolicy_floor_is_the_same_dqn_loss_and_its_parts_are_timed():
+    import torch
+
+    from uav_torchrl.bench import offpolicy
+
+    parts, agent = offpolicy.ours_parts(repeats=1, batches=1)
+    floor = offpolicy._Floor(agent, offpolicy._config(offpolicy.CARTPOLE))
+    rows = torch.arange(64)
+    sample = agent.buffer[rows]
+    ours = agent.loss(sample)["loss"]  # DQNLoss, the Zoo's settings (no double DQN, Huber)
+    torch.testing.assert_close(floor.forward(rows), ours)
+    timed = offpolicy.floor_parts(agent, repeats=1)
+    assert set(parts) == set(timed) == set(offpolicy.PARTS)
+    assert all(value >= 0 for value in [*parts.values(), *timed.values()])
+
+
+def test_the_offpolicy_section_says_whether_ours_is_at_least_sb3(tmp_path):
+    from uav_torchrl.bench import offpolicy
+
+    parts = dict.fromkeys(offpolicy.PARTS, 0.1)
+    uav = {"frames_per_s": 500.0, "warmup_s": 10.0, "default_s": 400.0, "default_frames": 200000}
+    results = {"load_start": "1.00 1.00 1.00", "load_end": "1.00 1.00 1.00", "frames": 50000,
+               "repeats": 3, "cartpole": {"ours": [700.0, 720.0, 710.0], "sb3": [650.0] * 3,
+                                          "ours_median": 710.0, "sb3_median": 650.0},
+               "parts": parts, "floor": {**parts, "store": 0.0}, "uav": {"dqn": uav},
+               "uav_frames": 20000}  # fmt: skip
+    text = offpolicy.markdown(results, "python -m uav_torchrl.bench offpolicy", "a machine")
+    assert (
+        "Ours / SB3: **1.09x** (met" in text and "| `dqn` | 500 | 10 | 200,000 | 6.7 min |" in text
+    )
+    results["cartpole"]["sb3_median"] = 800.0
+    assert "(NOT met" in offpolicy.markdown(results, "cmd", "a machine")
+    write_section(tmp_path / "b.md", text, "offpolicy", "Off-policy training speed")
+    assert "<!-- bench:offpolicy:start -->" in (tmp_path / "b.md").read_text()

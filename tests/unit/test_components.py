@@ -207,6 +207,12 @@ def _as_before_components(agent: dict) -> dict:
     for key in ("exploration", "parameter_noise"):
         if key in old:
             old[key].pop("_target_")
+    if old["_target_"].split(".")[-1] in ("DQN", "DDPG", "PDQN"):  # their loss keys, not a node
+        loss = old.pop("loss")
+        loss.pop("_target_")
+        if old["_target_"].endswith(".DDPG"):
+            loss.clear()  # DDPG had none: TorchRL's default l2
+        old.update(loss)
     return old
 
 

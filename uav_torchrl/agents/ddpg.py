@@ -24,6 +24,7 @@ from torchrl.objectives import DDPGLoss, ValueEstimators
 
 from uav_torchrl.agents.offpolicy import (
     OffPolicyAgent,
+    build_loss,
     exploration_factory,
     gaussian,
     unit_box,
@@ -118,6 +119,10 @@ class DDPG(OffPolicyAgent):
         discrete: ``argmax`` (the paper's: the critic scores the relaxed scores, the env gets
             their argmax) | ``gumbel`` (straight-through Gumbel-softmax one-hots, the noise on
             the move only). temperature: the Gumbel-softmax's.
+        loss: builds the loss (``agent/loss``, TorchRL's ``DDPGLoss`` by default, or its
+            options as a dict) with ``actor_network`` (writing the relaxed vector),
+            ``value_network`` (reading it) and ``delay_actor=True``, ``delay_value=True`` (the
+            target networks); the agent then sets a TD(0) estimator of ``gamma``.
         gamma: discount. actor_lr, critic_lr, max_grad_norm: Adam and gradient clipping.
         replay: :meth:`OffPolicyAgent._setup_replay`'s options.
         target: builds the target-network updater from the loss (``agent/target``).
@@ -131,7 +136,7 @@ class DDPG(OffPolicyAgent):
         activation: str = "relu", schedule_head: str = "auto",
         scorer_cells: list[int] = (64, 64), critic_schedule_head: str = "linear",
         exploration: dict, discrete: str = "argmax",
-        temperature: float = 1.0, gamma: float = 0.99,
+        temperature: float = 1.0, loss: Callable[..., DDPGLoss] | dict, gamma: float = 0.99,
         actor_lr: float = 1e-4, critic_lr: float = 1e-3, max_grad_norm: float = 10.0,
         replay: dict, target: Callable[..., object], device: str | torch.device = "cpu",
     ) -> None:  # fmt: skip
@@ -161,8 +166,9 @@ class DDPG(OffPolicyAgent):
         self.value_network = TensorModule(critic_net, in_keys=[K.OBSERVATION, RELAXED],
                                           out_keys=["state_action_value"])  # fmt: skip
         self.exploration = (self.noise,)
-        self.loss = DDPGLoss(self.actor_network, self.value_network, delay_actor=True,
-                             delay_value=True)  # fmt: skip
+        self.loss = build_loss(loss, DDPGLoss, actor_network=self.actor_network,
+                               value_network=self.value_network, delay_actor=True,
+                               delay_value=True)  # fmt: skip
         self.loss.make_value_estimator(ValueEstimators.TD0, gamma=gamma)
         self.actor_opt = torch.optim.Adam(self.actor_network.parameters(), lr=actor_lr,
                                           fused=True)  # fmt: skip

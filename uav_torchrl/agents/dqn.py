@@ -1,8 +1,9 @@
 """DQN over the paper's discretised action set (paper V-A, Mnih et al. 2015): speed levels x turn
 levels x schedule x offload as one flat categorical action
 (:class:`~uav_torchrl.modules.hybrid.ActionGrid`), TorchRL's ``QValueModule`` (padded sensors
-masked), ``EGreedyModule`` exploration annealed over frames, ``DQNLoss`` (``double_dqn``
-option) with a TD(0) target and a soft or hard target network.
+masked), ``EGreedyModule`` exploration annealed over frames, TorchRL's ``DQNLoss`` (the
+``agent.loss`` node: ``double_dqn``, ``loss_function``) with a TD(0) target and a soft or hard
+target network.
 """
 
 from __future__ import annotations
@@ -19,11 +20,16 @@ from torchrl.modules import QValueModule
 from torchrl.modules.models import DuelingMlpDQNet
 from torchrl.objectives import DQNLoss, ValueEstimators
 
-from uav_torchrl.agents.offpolicy import OffPolicyAgent, egreedy, exploration_factory
+from uav_torchrl.agents.offpolicy import (
+    OffPolicyAgent,
+    build_loss,
+    egreedy,
+    exploration_factory,
+)
 from uav_torchrl.agents.spaces import discrete_leaf, resolve_schedule_head, uav_config, uav_only
 from uav_torchrl.envs import UAVEnvConfig
 from uav_torchrl.envs import keys as K
-from uav_torchrl.errors import check_bool, check_choice, check_number, check_widths, config_scope
+from uav_torchrl.errors import check_choice, check_number, check_widths, config_scope
 from uav_torchrl.modules.hybrid import ActionGrid, FactoredQ, schedule_structure
 from uav_torchrl.modules.networks import TensorModule, activation_class, make_mlp
 
@@ -71,8 +77,11 @@ class DQN(OffPolicyAgent):
             plain Q-network (:func:`~uav_torchrl.modules.hybrid.schedule_structure`); ``auto``:
             ``per_sensor`` on the UAV env, ``linear`` elsewhere.
         exploration: epsilon-greedy ``eps_init``, ``eps_end``, ``annealing_frames``.
-        double_dqn: the double-DQN target (van Hasselt et al. 2016).
-        loss_function: ``l2`` or ``smooth_l1`` (Huber) on the TD error.
+        loss: builds the loss (``agent/loss``, TorchRL's ``DQNLoss`` by default, or its
+            options as a dict; ``double_dqn``: van Hasselt et al. 2016's target) with
+            ``value_network`` (the Q-network writing ``action_value`` and ``action_index``),
+            ``action_space="categorical"`` and ``delay_value=True`` (the target network); the
+            agent then sets its ``action`` key and a TD(0) estimator of ``gamma``.
         gamma: discount. lr, max_grad_norm: Adam and gradient clipping.
         replay: :meth:`OffPolicyAgent._setup_replay`'s options.
         target: builds the target-network updater from the loss (``agent/target``).
@@ -85,14 +94,13 @@ class DQN(OffPolicyAgent):
         self, env: EnvBase, *, grid: dict, q_cells: list[int], activation: str = "relu",
         q_head: str = "flat",
         schedule_head: str = "auto", scorer_cells: list[int] = (64, 64), exploration: dict,
-        double_dqn: bool = True, loss_function: str = "smooth_l1",
-        gamma: float = 0.99, lr: float = 1e-3, max_grad_norm: float = 10.0, replay: dict,
-        target: Callable[..., object], device: str | torch.device = "cpu",
+        loss: Callable[..., DQNLoss] | dict, gamma: float = 0.99, lr: float = 1e-3,
+        max_grad_norm: float = 10.0, replay: dict, target: Callable[..., object],
+        device: str | torch.device = "cpu",
     ) -> None:  # fmt: skip
         super().__init__()
         check_number("gamma", gamma, 0.0, 1.0)
         check_number("lr", lr, 0.0, low_open=True, high_open=True)
-        check_bool("double_dqn", double_dqn)
         cfg = uav_config(env)
         obs_dim = env.observation_spec[K.OBSERVATION].shape[-1]
         n, mask_key, masks, decode = self._action_set(env, cfg, grid, device)
@@ -112,8 +120,8 @@ class DQN(OffPolicyAgent):
                                device=device)  # fmt: skip
         self.exploration = (self.egreedy,)
         policy = TensorDictSequential(self.q_network, self.egreedy, decode)
-        self.loss = DQNLoss(self.q_network, loss_function=loss_function, delay_value=True,
-                            double_dqn=double_dqn, action_space="categorical")  # fmt: skip
+        self.loss = build_loss(loss, DQNLoss, value_network=self.q_network,
+                               action_space="categorical", delay_value=True)  # fmt: skip
         self.loss.set_keys(action=INDEX)
         self.loss.make_value_estimator(ValueEstimators.TD0, gamma=gamma)
         self.optimizer = torch.optim.Adam(q_net.parameters(), lr=lr, fused=True)

@@ -29,11 +29,12 @@ from torch import Tensor, nn
 from torchrl.data import Bounded, LazyTensorStorage, ReplayBuffer, TensorSpec
 from torchrl.data.postprocs import MultiStep
 from torchrl.modules import AdditiveGaussianModule, EGreedyModule
+from torchrl.objectives import LossModule
 
 from uav_torchrl.agents.base import Agent
 from uav_torchrl.components import build
 from uav_torchrl.envs import keys as K
-from uav_torchrl.errors import check_number, config_scope
+from uav_torchrl.errors import ConfigError, check_choice, check_number, config_scope
 from uav_torchrl.objectives.target import target_step
 
 # What every transition carries besides the agent's own keys.
@@ -93,6 +94,27 @@ def exploration_factory(component: Any, default: Callable[..., nn.Module],
     place under ``ExplorationType.RANDOM`` and may have ``step(frames)``, which the agent calls
     with the frames of every collected batch (annealing); its buffers are checkpointed."""
     return partial(build, component, default, field)
+
+
+LOSS_FUNCTIONS = ("l1", "l2", "smooth_l1")  # TorchRL's distance_loss
+
+
+def build_loss(component: Any, default: type[LossModule], **arguments: Any) -> LossModule:
+    """The agent's ``agent.loss`` node (a ``_target_`` of a TorchRL ``LossModule``, TorchRL's
+    own by default, or a dict of ``default``'s options) called with ``arguments``: what only the
+    agent knows, its networks and how they act (``docs/extending.md`` lists them per agent). The
+    node's ``loss_function`` is checked here: TorchRL's losses take any string and fail at the
+    first update."""
+    loss = build(component, default, "loss", **arguments)
+    if not isinstance(loss, LossModule):
+        kind = type(loss)
+        raise ConfigError("loss._target_", f"{kind.__module__}.{kind.__qualname__}",
+                          f"a TorchRL LossModule, e.g. {default.__name__} or a subclass "
+                          "(docs/extending.md)", "builds no LossModule")  # fmt: skip
+    function = getattr(loss, "loss_function", None)
+    if isinstance(function, str):
+        check_choice("loss.loss_function", function, LOSS_FUNCTIONS)
+    return loss
 
 
 def n_step_transitions(multi_step: MultiStep, batch: TensorDictBase) -> TensorDictBase:
@@ -172,9 +194,8 @@ class OffPolicyAgent(Agent):
         check_number("utd_ratio", utd_ratio, 0.0, low_open=True, high_open=True)
         check_number("reward_scale", reward_scale, 0.0, low_open=True, high_open=True)
         check_number("n_steps", n_steps, 1, integer=True)
-        self.buffer = ReplayBuffer(
-            storage=LazyTensorStorage(buffer_size, device=device), batch_size=batch_size
-        )
+        # no batch_size here: minibatches() gives every sample call its size
+        self.buffer = ReplayBuffer(storage=LazyTensorStorage(buffer_size, device=device))
         self.batch_size, self.warmup_frames, self.utd_ratio = batch_size, warmup_frames, utd_ratio
         self.reward_scale = reward_scale
         # n-step returns (TorchRL MultiStep): the losses' TD(0) targets discount by
@@ -241,7 +262,7 @@ class OffPolicyAgent(Agent):
         if n <= 0:
             return iter(())
         if not self.sample_ahead:
-            return (self.buffer.sample() for _ in range(n))
+            return (self.buffer.sample(self.batch_size) for _ in range(n))
         return iter(self.buffer.sample(n * self.batch_size).split(self.batch_size))
 
     def update(self, batch: TensorDictBase) -> dict[str, float]:

@@ -23,6 +23,7 @@ from torchrl.modules import QValueModule
 
 from uav_torchrl.agents.offpolicy import (
     OffPolicyAgent,
+    build_loss,
     egreedy,
     exploration_factory,
     gaussian,
@@ -64,7 +65,11 @@ class PDQN(OffPolicyAgent):
         exploration: epsilon-greedy over the pairs (``eps_init``, ``eps_end``,
             ``annealing_frames``).
         parameter_noise: Gaussian noise on the parameters, the same three keys (its scale).
-        gamma, loss_function: :class:`~uav_torchrl.objectives.pdqn.PDQNLoss`'s options.
+        loss: builds the loss (``agent/loss``,
+            :class:`~uav_torchrl.objectives.pdqn.PDQNLoss` by default, or its options as a
+            dict: ``loss_function``) with ``parameter_network``, ``q_network`` and ``gamma``;
+            the agent then sets its ``action_index`` and ``parameters`` keys.
+        gamma: discount of the TD target (and of the n-step rewards).
         q_lr, parameter_lr, max_grad_norm: Adam and gradient clipping.
         replay: :meth:`OffPolicyAgent._setup_replay`'s options.
         target: builds the target-network updater from the loss (``agent/target``).
@@ -77,7 +82,7 @@ class PDQN(OffPolicyAgent):
         self, env: EnvBase, *, parameter_cells: list[int], q_cells: list[int],
         activation: str = "relu", multi_pass: bool = False, schedule_head: str = "auto",
         scorer_cells: list[int] = (64, 64), exploration: dict,
-        parameter_noise: dict, gamma: float = 0.99, loss_function: str = "smooth_l1",
+        parameter_noise: dict, loss: Callable[..., PDQNLoss] | dict, gamma: float = 0.99,
         q_lr: float = 1e-3, parameter_lr: float = 1e-4, max_grad_norm: float = 10.0,
         replay: dict, target: Callable[..., object], device: str | torch.device = "cpu",
     ) -> None:  # fmt: skip
@@ -118,8 +123,8 @@ class PDQN(OffPolicyAgent):
             self.egreedy,
             decode,
         )  # fmt: skip
-        with config_scope("loss"):
-            self.loss = PDQNLoss(x_net, q_net, gamma=gamma, loss_function=loss_function)
+        self.loss = build_loss(loss, PDQNLoss, parameter_network=x_net, q_network=q_net,
+                               gamma=gamma)  # fmt: skip
         self.loss.set_keys(action_index=INDEX, parameters=PARAMETERS)
         self.q_opt = torch.optim.Adam(q_net.parameters(), lr=q_lr, fused=True)
         self.parameter_opt = torch.optim.Adam(x_net.parameters(), lr=parameter_lr, fused=True)

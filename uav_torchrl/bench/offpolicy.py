@@ -158,7 +158,11 @@ class _Floor:
             layers += [nn.Linear(width, c), nn.ReLU()]
             width = c
         self.net = nn.Sequential(*layers, nn.Linear(width, 2))
+        mlp = agent.q_network[0].module
+        self.net.load_state_dict(mlp.state_dict())  # the agent's weights, and its target's
         self.target = copy.deepcopy(self.net).requires_grad_(False)
+        with agent.loss.target_value_network_params.to_module(agent.loss.value_network):
+            self.target.load_state_dict(mlp.state_dict())
         self.params = list(self.net.parameters())
         self.opt = torch.optim.Adam(self.params, lr=cfg.agent.lr, fused=True)
         self.gamma, self.batch, self.max_norm = cfg.agent.gamma, 64, cfg.agent.max_grad_norm

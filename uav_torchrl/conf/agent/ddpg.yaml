@@ -3,6 +3,7 @@ defaults:
   - replay: default
   - target: soft
   - exploration: gaussian       # agent/exploration: Gaussian noise on the relaxed vector, annealed over frames (docs/extending.md)
+  - loss: ddpg                  # agent/loss: TorchRL's DDPGLoss
 _target_: uav_torchrl.agents.ddpg.DDPG
 _convert_: all
 actor_cells: [256, 256]        # hidden widths of the deterministic actor

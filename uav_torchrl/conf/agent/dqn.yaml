@@ -3,6 +3,7 @@ defaults:
   - replay: default
   - target: soft
   - exploration: egreedy        # agent/exploration: epsilon-greedy, annealed over frames (docs/extending.md)
+  - loss: dqn                   # agent/loss: TorchRL's DQNLoss (double_dqn, loss_function)
 _target_: uav_torchrl.agents.dqn.DQN
 _convert_: all
 grid:
@@ -13,8 +14,6 @@ q_head: flat                   # flat (the paper's: one output per action) | due
 activation: relu
 schedule_head: auto            # auto (per_sensor on env=uav, linear on a gymnasium task) | per_sensor (one MLP shared by the SNs adds a score per scheduled SN, as CADRL's default actor) | linear (the paper's plain network)
 scorer_cells: [64, 64]         # hidden widths of the per-sensor scorer
-double_dqn: true               # double-DQN target (false: the original max over the target network)
-loss_function: smooth_l1       # smooth_l1 (Huber) | l2
 gamma: 0.95                    # discount (0.99 as CADRL: the flat head stays at random's cost in 200k frames; docs/results.md)
 lr: 1.0e-3                     # Adam learning rate
 max_grad_norm: 10.0            # gradient clipping

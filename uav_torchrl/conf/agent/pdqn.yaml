@@ -4,6 +4,7 @@ defaults:
   - target: soft
   - exploration: egreedy        # agent/exploration: epsilon-greedy over the pairs, annealed over frames
   - parameter_noise: gaussian   # agent/parameter_noise: Gaussian noise on the parameters, annealed the same way
+  - loss: pdqn                  # agent/loss: PDQNLoss (uav_torchrl.objectives.pdqn)
 _target_: uav_torchrl.agents.pdqn.PDQN
 _convert_: all
 parameter_cells: [256, 256]    # hidden widths of x(s), the 2 K move parameters (K = 2 (N + 1) pairs)
@@ -13,7 +14,6 @@ schedule_head: auto            # auto (per_sensor on env=uav, linear on a gymnas
 scorer_cells: [64, 64]         # hidden widths of the per-sensor scorer
 multi_pass: false              # true: MP-DQN (agent=mpdqn), one pass per pair seeing only its own parameters
 gamma: 0.99                    # discount
-loss_function: smooth_l1       # smooth_l1 (Huber) | l2 on the TD error
 q_lr: 1.0e-3                   # Adam learning rates
 parameter_lr: 1.0e-4
 max_grad_norm: 10.0            # gradient clipping

@@ -11,8 +11,9 @@ agent:
   q_cells: [256, 256]          # the Zoo's net_arch
   gamma: 0.99
   lr: 2.3e-3
-  double_dqn: false            # SB3's DQN
-  loss_function: smooth_l1
+  loss:
+    double_dqn: false          # SB3's DQN
+    loss_function: smooth_l1
   exploration:
     eps_init: 1.0
     eps_end: 0.04

@@ -10,7 +10,8 @@ agent:
   parameter_cells: [128]       # Bester et al.'s Platform networks
   q_cells: [128]
   gamma: 0.9
-  loss_function: l2
+  loss:
+    loss_function: l2
   q_lr: 1.0e-3
   parameter_lr: 1.0e-4
   exploration:                 # epsilon 1 -> 0.01 over their first 1000 episodes (about 5000 actions)
