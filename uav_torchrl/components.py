@@ -116,11 +116,11 @@ def check_targets(node: Any, field: str) -> None:
                 raise ConfigError(f"{field}._target_", target, "an importable class or "
                                   "function (its package installed or on sys.path)",
                                   f"cannot be imported ({reason})") from err  # fmt: skip
-        for key in node:
-            check_targets(node[key], f"{field}.{key}")
-    elif OmegaConf.is_list(node):
-        for i, item in enumerate(node):
-            check_targets(item, f"{field}.{i}")
+    if isinstance(node, DictConfig) or OmegaConf.is_list(node):
+        keys = node.keys() if isinstance(node, DictConfig) else range(len(node))
+        for key in keys:
+            if not OmegaConf.is_missing(node, key):  # a ??? value is make_agent's to name
+                check_targets(node[key], f"{field}.{key}")
 
 
 def make_agent(agent_cfg: DictConfig, **arguments: Any) -> Any:

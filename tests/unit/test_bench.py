@@ -100,10 +100,26 @@ def test_the_offpolicy_section_says_whether_ours_is_at_least_sb3(tmp_path):
     from uav_torchrl.bench import offpolicy
 
     parts = dict.fromkeys(offpolicy.PARTS, 0.1)
-    uav = {"frames_per_s": 500.0, "warmup_s": 10.0, "default_s": 400.0, "default_frames": 200000}
+    uav = {
+        "frames_per_s": 500.0,
+        "cpu_frames_per_s": 600.0,
+        "warmup_s": 10.0,
+        "default_s": 400.0,
+        "default_cpu_s": 300.0,
+        "default_frames": 200000,
+    }
+    cartpole = {
+        "ours": [700.0, 720.0, 710.0],
+        "sb3": [650.0] * 3,
+        "ours_median": 710.0,
+        "sb3_median": 650.0,
+        "ours_cpu": [800.0] * 3,
+        "sb3_cpu": [700.0] * 3,
+        "ours_cpu_median": 800.0,
+        "sb3_cpu_median": 700.0,
+    }
     results = {"load_start": "1.00 1.00 1.00", "load_end": "1.00 1.00 1.00", "frames": 50000,
-               "repeats": 3, "cartpole": {"ours": [700.0, 720.0, 710.0], "sb3": [650.0] * 3,
-                                          "ours_median": 710.0, "sb3_median": 650.0},
+               "repeats": 3, "cartpole": cartpole,
                "parts": parts, "floor": {**parts, "store": 0.0}, "uav": {"dqn": uav},
                "uav_frames": 20000}  # fmt: skip
     text = offpolicy.markdown(results, "python -m uav_torchrl.bench offpolicy", "a machine")

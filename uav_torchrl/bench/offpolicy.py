@@ -5,8 +5,9 @@ plain-torch floor that does the same arithmetic; and the frames/s of the four of
 on the UAV task at their default settings.
 
 Frames/s are of the training loop: collection and updates (the trainer's ``time/collect`` and
-``time/update``; SB3's ``learn``), without the evaluations and checkpoints around them. SB3 is a
-benchmark-only dependency (``pip install -e '.[bench]'``).
+``time/update``; SB3's ``learn``), without the evaluations and checkpoints around them, by the
+wall clock and by the process's CPU time (what a run alone would take on a loaded machine: every
+run here uses one thread). SB3 is a benchmark-only dependency (``pip install -e '.[bench]'``).
 """
 
 from __future__ import annotations
@@ -55,26 +56,55 @@ def _loop_seconds(rows: list[dict[str, Any]]) -> float:
     return sum(r.get("time/collect", 0.0) + r.get("time/update", 0.0) for r in rows)
 
 
-def trained(*overrides: str) -> list[dict[str, Any]]:
+def trained(*overrides: str) -> tuple[list[dict[str, Any]], list[float]]:
     """The metric rows of a training run of ``overrides`` (no logger, no evaluation or checkpoint
-    before the end; in a temporary dir)."""
+    before the end; in a temporary dir) and the CPU seconds of each batch (its collection and
+    the agent's update)."""
     cfg = _config(*overrides, "logger=none", "trainer.eval_interval=1000000",
                   "trainer.checkpoint_interval=1000000", "trainer.progress=false",
                   "compare_baselines=false")  # fmt: skip
     with tempfile.TemporaryDirectory() as tmp:
         experiment = Experiment(cfg, Path(tmp) / "run", name="bench")
+        cpu = _cpu_per_batch(experiment)
         experiment.run()
-        return experiment.logger.rows
+        return experiment.logger.rows, cpu
 
 
-def ours_cartpole(frames: int, seed: int) -> float:
-    """Frames/s of our DQN's training loop at the Zoo's settings."""
-    rows = trained(CARTPOLE, f"trainer.total_frames={frames}", f"seed={seed}")
-    return rows[-1]["frames"] / _loop_seconds(rows)
+def _cpu_per_batch(experiment: Experiment) -> list[float]:
+    """Wraps the experiment's batches and its agent's update so that each batch's CPU seconds
+    (``time.process_time``, collection then update) are appended to the returned list."""
+    cpu: list[float] = []
+    pending = [0.0]
+    batches, update = experiment._batches, experiment.agent.update
+
+    def timed_batches():
+        it = batches()
+        while True:
+            start = time.process_time()
+            batch = next(it, None)
+            if batch is None:
+                return
+            pending[0] = time.process_time() - start
+            yield batch
+
+    def timed_update(batch):
+        start = time.process_time()
+        out = update(batch)
+        cpu.append(pending[0] + time.process_time() - start)
+        return out
+
+    experiment._batches, experiment.agent.update = timed_batches, timed_update
+    return cpu
 
 
-def sb3_cartpole(frames: int, seed: int) -> float:
-    """Frames/s of Stable-Baselines3's DQN ``learn`` at the Zoo's settings."""
+def ours_cartpole(frames: int, seed: int) -> tuple[float, float]:
+    """Frames/s of our DQN's training loop at the Zoo's settings: by the wall clock, by CPU."""
+    rows, cpu = trained(CARTPOLE, f"trainer.total_frames={frames}", f"seed={seed}")
+    return rows[-1]["frames"] / _loop_seconds(rows), rows[-1]["frames"] / sum(cpu)
+
+
+def sb3_cartpole(frames: int, seed: int) -> tuple[float, float]:
+    """Frames/s of Stable-Baselines3's DQN ``learn`` at the Zoo's settings: wall, CPU."""
     try:
         from stable_baselines3 import DQN
     except ImportError as err:
@@ -83,9 +113,9 @@ def sb3_cartpole(frames: int, seed: int) -> float:
             "pip install -e '.[bench]'"
         ) from err
     model = DQN("MlpPolicy", gym.make("CartPole-v1"), seed=seed, device="cpu", verbose=0, **ZOO)
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     model.learn(frames)
-    return frames / (time.perf_counter() - start)
+    return frames / (time.perf_counter() - start), frames / (time.process_time() - cpu)
 
 
 def _median_ms(fn: Callable[[], object], calls: int, repeats: int) -> float:
@@ -227,16 +257,18 @@ def uav_rates(agent: str, frames: int) -> dict[str, float]:
     after the warm-up (the median over batches), the warm-up's seconds (collection only, the
     compiled policy's compilation included) and the 200k frames' loop time they make."""
     cfg = _config(f"agent={agent}")
-    rows = trained(f"agent={agent}", f"trainer.total_frames={frames}")
+    rows, cpu = trained(f"agent={agent}", f"trainer.total_frames={frames}")
     warmup = cfg.agent.replay.warmup_frames
-    before = [r for r in rows if r["frames"] <= warmup]
-    after = [r for r in rows if r["frames"] > warmup]
+    after = [i for i, r in enumerate(rows) if r["frames"] > warmup]
     per_batch = cfg.trainer.frames_per_batch
-    rate = statistics.median(per_batch / _loop_seconds([r]) for r in after)
-    warmup_s = _loop_seconds(before)
-    total = cfg.trainer.total_frames
-    return {"frames_per_s": rate, "warmup_s": warmup_s,
-            "default_s": warmup_s + (total - warmup) / rate, "default_frames": total}  # fmt: skip
+    rate = statistics.median(per_batch / _loop_seconds([rows[i]]) for i in after)
+    cpu_rate = statistics.median(per_batch / cpu[i] for i in after)
+    warmup_s = _loop_seconds(rows[: after[0]])
+    warmup_cpu = sum(cpu[: after[0]])
+    left = cfg.trainer.total_frames - warmup
+    return {"frames_per_s": rate, "cpu_frames_per_s": cpu_rate, "warmup_s": warmup_s,
+            "default_s": warmup_s + left / rate, "default_cpu_s": warmup_cpu + left / cpu_rate,
+            "default_frames": cfg.trainer.total_frames}  # fmt: skip
 
 
 def load() -> str:
@@ -250,13 +282,17 @@ def run(frames: int = 50_000, repeats: int = 3, uav_frames: int = 20_000,
     alternated, with their medians), ``parts`` and ``floor`` (ms), ``uav`` (per agent)."""
     torch.set_num_threads(1)
     out: dict[str, Any] = {"load_start": load(), "frames": frames, "repeats": repeats}
-    ours, sb3 = [], []
+    runs: dict[str, list[tuple[float, float]]] = {"ours": [], "sb3": []}
     for r in range(repeats):  # alternated, each going first in turn
-        order = [(ours, ours_cartpole), (sb3, sb3_cartpole)]
-        for results, fn in order if r % 2 == 0 else order[::-1]:
-            results.append(fn(frames, r))
-    out["cartpole"] = {"ours": ours, "sb3": sb3, "ours_median": statistics.median(ours),
-                       "sb3_median": statistics.median(sb3)}  # fmt: skip
+        order = [("ours", ours_cartpole), ("sb3", sb3_cartpole)]
+        for name, fn in order if r % 2 == 0 else order[::-1]:
+            runs[name].append(fn(frames, r))
+    out["cartpole"] = {}
+    for name, values in runs.items():
+        wall, cpu = [v[0] for v in values], [v[1] for v in values]
+        out["cartpole"].update({name: wall, f"{name}_cpu": cpu,
+                                f"{name}_median": statistics.median(wall),
+                                f"{name}_cpu_median": statistics.median(cpu)})  # fmt: skip
     out["parts"], agent = ours_parts(part_repeats)
     out["floor"] = floor_parts(agent, part_repeats)
     out["uav"] = {a: uav_rates(a, uav_frames) for a in agents}
@@ -275,6 +311,7 @@ def markdown(results: dict, command: str, machine: str) -> str:
     """The benchmarks.md section of a :func:`run`."""
     r, c = results, results["cartpole"]
     ratio = c["ours_median"] / c["sb3_median"]
+    cpu_ratio = c["ours_cpu_median"] / c["sb3_cpu_median"]
     runs = lambda xs: ", ".join(f"{x:,.0f}" for x in xs)  # noqa: E731
     lines = [
         f"Measured on {machine}; load averages {r['load_start']} at the start, "
@@ -282,12 +319,15 @@ def markdown(results: dict, command: str, machine: str) -> str:
         f"Command: `{command}`", "",
         f"DQN on CartPole-v1 at the RL Zoo's settings, {r['frames']:,} frames, "
         f"{r['repeats']} runs of each alternated in one process (one torch thread); frames/s of "
-        "the training loop (collection and updates):", "",
-        "| | frames/s (median) | runs |", "|---|---:|---|",
+        "the training loop (collection and updates), by the wall clock and by CPU time:", "",
+        "| | frames/s (median) | runs | frames/s of CPU time (median) | runs |",
+        "|---|---:|---|---:|---|",
         f"| ours (`python -m uav_torchrl.train {CARTPOLE}`) | {c['ours_median']:,.0f} | "
-        f"{runs(c['ours'])} |",
-        f"| Stable-Baselines3 `DQN` | {c['sb3_median']:,.0f} | {runs(c['sb3'])} |",
-        "", f"Ours / SB3: **{ratio:.2f}x** ({'met' if ratio >= 1 else 'NOT met'}: at least 1x).",
+        f"{runs(c['ours'])} | {c['ours_cpu_median']:,.0f} | {runs(c['ours_cpu'])} |",
+        f"| Stable-Baselines3 `DQN` | {c['sb3_median']:,.0f} | {runs(c['sb3'])} | "
+        f"{c['sb3_cpu_median']:,.0f} | {runs(c['sb3_cpu'])} |",
+        "", f"Ours / SB3: **{ratio:.2f}x** by the wall clock ({'met' if ratio >= 1 else 'NOT met'}"
+        f": at least 1x), {cpu_ratio:.2f}x by CPU time.",
         "", "Our update's parts beside the plain-torch floor (ms; `collect` and `store` per frame, "
         "the rest per gradient update of 64 rows):", "",
         "| part | ours | floor | ratio |", "|---|---:|---:|---:|",
@@ -301,10 +341,13 @@ def markdown(results: dict, command: str, machine: str) -> str:
     lines += ["", f"The off-policy agents on the UAV task at their defaults "
               f"(`python -m uav_torchrl.train agent=<name>`), {r['uav_frames']:,} frames each: "
               "frames/s after the warm-up (median over batches), and the default run's loop time "
-              "that makes (warm-up measured, the rest at that rate):", "",
-              "| agent | frames/s | warm-up (s) | default frames | loop time at that rate |",
-              "|---|---:|---:|---:|---:|"]  # fmt: skip
+              "that makes (warm-up measured, the rest at that rate); by the wall clock and by CPU "
+              "time:", "",
+              "| agent | frames/s | of CPU time | warm-up (s) | default frames | loop time | "
+              "of CPU time |", "|---|---:|---:|---:|---:|---:|---:|"]  # fmt: skip
     for name, u in r["uav"].items():
-        lines.append(f"| `{name}` | {u['frames_per_s']:,.0f} | {u['warmup_s']:.0f} | "
-                     f"{u['default_frames']:,} | {u['default_s'] / 60:.1f} min |")  # fmt: skip
+        wall, cpu = u["default_s"] / 60, u["default_cpu_s"] / 60
+        lines.append(f"| `{name}` | {u['frames_per_s']:,.0f} | {u['cpu_frames_per_s']:,.0f} | "
+                     f"{u['warmup_s']:.0f} | {u['default_frames']:,} | {wall:.1f} min | "
+                     f"{cpu:.1f} min |")  # fmt: skip
     return "\n".join(lines)

@@ -265,8 +265,9 @@ class Experiment:
                       total_frames=batches * t.frames_per_batch, device=self.cfg.device,
                       auto_register_policy_transforms=False,
                       compile_policy=True if t.get("compile_policy", False) else None)  # fmt: skip
-        if not self.multi_process:
-            self.collector = Collector(with_episode_return(self.env), self.agent.policy, **common)
+        if not self.multi_process:  # no ("collector", "traj_ids"): nothing reads it (-10% a step)
+            self.collector = Collector(with_episode_return(self.env), self.agent.policy,
+                                       track_traj_ids=False, **common)  # fmt: skip
             return
         seeds = [self.cfg.seed + (w + 1) * WORKER_SEED_STRIDE for w in range(t.workers)]
         factories = [functools.partial(collection_env, self.cfg.env, t.num_envs // t.workers,
