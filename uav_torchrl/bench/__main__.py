@@ -1,13 +1,15 @@
 """``python -m uav_torchrl.bench env [--batch-sizes ...] [--kernels ...] [--seconds S]
 [--write FILE]``, ``python -m uav_torchrl.bench meta [--json PATH] [--write FILE]`` or
 ``python -m uav_torchrl.bench train [--settings ...] [--repeats N] [--json PATH] [--write FILE]``.
+``python -m uav_torchrl.bench offpolicy [--frames N] [--uav-frames N] [--json PATH]
+[--write FILE]``.
 
 ``env`` prints a markdown table of env-steps/s, ``meta`` MLCADRL's cost per meta-iteration
 (:mod:`uav_torchrl.bench.meta`), ``train`` every part of a CADRL iteration beside its
-plain-torch floor and then ``meta`` (:mod:`uav_torchrl.bench.train`); ``--write`` replaces the
-section between
-``<!-- bench:<what>:start -->`` and ``<!-- bench:<what>:end -->`` of FILE with it, ``--json``
-writes the measurements.
+plain-torch floor and then ``meta`` (:mod:`uav_torchrl.bench.train`), ``offpolicy`` the
+off-policy agents' frames/s beside Stable-Baselines3's DQN (:mod:`uav_torchrl.bench.offpolicy`);
+``--write`` replaces the section between ``<!-- bench:<what>:start -->`` and
+``<!-- bench:<what>:end -->`` of FILE with it, ``--json`` writes the measurements.
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ from pathlib import Path
 
 import torch
 
-from uav_torchrl.bench import meta
+from uav_torchrl.bench import meta, offpolicy
 from uav_torchrl.bench import train as train_bench
 from uav_torchrl.bench.env_throughput import run
 from uav_torchrl.utils import tune_allocator
@@ -97,7 +99,8 @@ def write_section(path: Path, section: str, what: str = "env",
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="python -m uav_torchrl.bench")
-    parser.add_argument("what", choices=["env", "meta", "train"], help="what to benchmark")
+    parser.add_argument("what", choices=["env", "meta", "train", "offpolicy"],
+                        help="what to benchmark")  # fmt: skip
     parser.add_argument("--batch-sizes", type=int, nargs="+", default=[1, 64, 1024, 4096, 16384])
     parser.add_argument("--seconds", type=float, default=3.0, help="time per measurement")
     parser.add_argument("--device", default="cpu")
@@ -106,15 +109,28 @@ def main(argv: list[str] | None = None) -> None:
                         help="env kernels to measure (cpp only on --device cpu)")  # fmt: skip
     parser.add_argument("--write", type=Path, help="markdown file whose bench section to update")
     parser.add_argument("--json", type=Path, help="meta: write the measurements as JSON")
-    parser.add_argument("--repeats", type=int, default=3, help="meta, train: repeats (medians)")
+    parser.add_argument("--repeats", type=int, default=3,
+                        help="meta, train, offpolicy: repeats (medians)")  # fmt: skip
     parser.add_argument("--settings", nargs="+", default=list(train_bench.SETTINGS),
                         help="train: the trainer presets of CADRL's parts")  # fmt: skip
     parser.add_argument("--no-meta", action="store_true", help="train: without MLCADRL's part")
+    parser.add_argument("--frames", type=int, default=50_000, help="offpolicy: CartPole frames")
+    parser.add_argument("--uav-frames", type=int, default=20_000,
+                        help="offpolicy: frames of each UAV agent's run")  # fmt: skip
     args = parser.parse_args(argv)
     tuned = tune_allocator()
     command = "python -m uav_torchrl.bench " + shlex.join(sys.argv[1:] if argv is None else argv)
     if args.what == "train":
         _train(args, command)
+        return
+    if args.what == "offpolicy":
+        results = offpolicy.run(args.frames, args.repeats, args.uav_frames)
+        section = offpolicy.markdown(results, command, f"{date.today().isoformat()}, {machine()}")
+        print(section)
+        if args.json:
+            args.json.write_text(json.dumps(results, indent=2))
+        if args.write:
+            write_section(args.write, section, "offpolicy", "Off-policy training speed (issue 29)")
         return
     if args.what == "meta":
         results = meta.run(repeats=args.repeats, device=args.device)

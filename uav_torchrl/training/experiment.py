@@ -287,7 +287,7 @@ class Experiment:
                       total_frames=batches * t.frames_per_batch, device=self.cfg.device,
                       auto_register_policy_transforms=False,
                       compile_policy=True if compiled else None)  # fmt: skip
-        if not self.multi_process:
+        if not self.multi_process:  # no ("collector", "traj_ids"): nothing reads it (-10% a step)
             self.collector = Collector(self.env, self.agent.policy, track_traj_ids=False, **common)
             return
         seeds = [self.cfg.seed + (w + 1) * WORKER_SEED_STRIDE for w in range(t.workers)]
