@@ -27,8 +27,9 @@ from collections.abc import Callable, Mapping
 from functools import partial
 from typing import Any
 
+from hydra._internal.utils import _locate  # what instantiate imports a _target_ with
 from hydra.utils import instantiate
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig, ListConfig, OmegaConf
 from omegaconf.errors import MissingMandatoryValue
 
 from uav_torchrl.errors import ConfigError, config_scope
@@ -63,18 +64,51 @@ def build(component: Callable[..., Any] | Mapping | None, default: Callable[...,
             signature.bind(*args, **keywords, **arguments)
         except TypeError as err:  # a misspelt key, or no room for what the framework passes
             raise ConfigError(
-                f"{field}._target_", _target_name(component),
+                f"{field}._target_", target_name(component),
                 f"a class or factory whose node's keys {sorted(keywords)} and the keyword "
                 f"arguments {sorted(arguments)} make a valid call (docs/extending.md)",
                 f"does not fit ({err})",
             ) from err  # fmt: skip
-    with config_scope(field):
-        return component(**arguments)
+    try:
+        with config_scope(field):
+            return component(**arguments)
+    except TypeError as err:  # its own check of what it was given (A2CLoss's gamma)
+        problem = f"rejects its arguments ({type(err).__name__}: {err})"
+        raise ConfigError(f"{field}._target_", target_name(component),
+                          "arguments its constructor accepts (docs/extending.md)",
+                          problem) from err  # fmt: skip
 
 
-def _target_name(component: Callable[..., Any]) -> str:
+def target_name(component: Callable[..., Any]) -> str:
+    """``module.qualname`` of a component's class or factory (of the partial's function)."""
     func = getattr(component, "func", component)  # a functools.partial
     return f"{getattr(func, '__module__', '?')}.{getattr(func, '__qualname__', func)}"
+
+
+def check_targets(node: Any, field: str, skip: tuple[str, ...] = ()) -> None:
+    """Raises a :class:`ConfigError` naming ``<path>._target_`` for the first ``_target_`` in
+    ``node`` (a config, searched depth first; ``skip``: top-level keys left out) that cannot be
+    imported, so that a misspelt or missing component is one line before anything is built."""
+    if isinstance(node, DictConfig | ListConfig):  # as written: interpolations and ??? as text
+        node = OmegaConf.to_container(node, resolve=False)
+    if isinstance(node, Mapping):
+        target = node.get("_target_")
+        if isinstance(target, str):
+            try:
+                _locate(target)
+            except ImportError as err:
+                reason = str(err.__cause__ or err).splitlines()[0]  # "No module named 'x'"
+                raise ConfigError(f"{field}._target_", target, "an importable class or "
+                                  "function (its package on sys.path: python -m puts the working "
+                                  "dir there, or pip install it)",
+                                  f"cannot be imported ({reason})") from err  # fmt: skip
+        children = ((k, v) for k, v in node.items() if k not in skip)
+    elif isinstance(node, list | tuple):
+        children = ((str(i), v) for i, v in enumerate(node))
+    else:
+        return
+    for key, child in children:
+        check_targets(child, f"{field}.{key}")
 
 
 def with_implied_partials(agent_cfg: DictConfig) -> DictConfig:
@@ -103,9 +137,13 @@ def with_implied_partials(agent_cfg: DictConfig) -> DictConfig:
 
 def make_agent(agent_cfg: DictConfig, **arguments: Any) -> Any:
     """The agent of ``agent_cfg`` (its ``_target_`` called with ``arguments``: ``env``,
-    ``device``, ...), its components built as :func:`with_implied_partials` says; a
+    ``device``, ...; an argument that names a key of the node replaces it, None leaving that
+    component unbuilt), its components built as :func:`with_implied_partials` says; a
     :class:`~uav_torchrl.errors.ConfigError` raised inside names its field under ``agent.``,
-    as does a mandatory value left out (``agent=tlcadrl`` without ``agent.init_from``)."""
+    as do a mandatory value left out (``agent=tlcadrl`` without ``agent.init_from``) and a
+    ``_target_`` that cannot be imported (:func:`check_targets`)."""
+    replaced = tuple(k for k in arguments if k in agent_cfg)  # e.g. loss=None: not built
+    check_targets(agent_cfg, "agent", skip=replaced)
     with config_scope("agent"):
         try:
             return instantiate(with_implied_partials(agent_cfg), **arguments)
@@ -162,4 +200,38 @@ def upgraded(agent: dict[str, Any]) -> dict[str, Any]:
         node = agent.get(key)
         if isinstance(node, dict) and "_target_" not in node:
             agent[key] = {"_target_": f"uav_torchrl.agents.offpolicy.{target}", **node}
+    _upgrade_update_rule(agent)
     return agent
+
+
+# CADRL's update rules before agent.loss was a LossModule and agent.optim its optimisation.
+_LEGACY_RULES = ("uav_torchrl.agents.cadrl.TRPOUpdate", "uav_torchrl.agents.cadrl.PPOUpdate")
+
+
+def _upgrade_update_rule(agent: dict[str, Any]) -> None:
+    """``agent.loss`` of CADRL's former ``TRPOUpdate`` / ``PPOUpdate`` as today's
+    ``TRPOLoss`` / ``ClipPPOLoss`` node and the ``agent.optim`` node of the same optimisation
+    (what ``agent/loss=trpo|ppo`` composes today, with the run's values)."""
+    loss = agent.get("loss")
+    if not isinstance(loss, dict) or loss.get("_target_") not in _LEGACY_RULES:
+        return
+    loss = {k: v for k, v in loss.items() if k != "_partial_"}
+    minibatch_size = loss.pop("minibatch_size", 64)
+    if loss.pop("_target_") == _LEGACY_RULES[0]:
+        optimizer = {"_target_": "torch.optim.Adam", "lr": loss.pop("critic_lr", 1e-3),
+                     "fused": True}  # fmt: skip
+        epochs, grad_norm = loss.pop("critic_epochs", 5), None
+        agent["loss"] = {"_target_": "uav_torchrl.objectives.TRPOLoss", **loss}
+    else:
+        optimizer = {"_target_": "torch.optim.Adam", "lr": loss.pop("lr", 3e-4)}
+        epochs, grad_norm = loss.pop("epochs", 10), loss.pop("max_grad_norm", 0.5)
+        entropy = loss.pop("entropy_coef", 0.0)
+        agent["loss"] = {
+            "_target_": "torchrl.objectives.ClipPPOLoss",
+            "clip_epsilon": loss.pop("clip_epsilon", 0.2), "entropy_bonus": entropy > 0,
+            "entropy_coeff": entropy if entropy > 0 else 0.01,  # TorchRL's, unused without it
+            "critic_coeff": loss.pop("critic_coef", 0.5), "loss_critic_type": "smooth_l1",
+            "normalize_advantage": loss.pop("normalize_advantage", True),
+        }  # fmt: skip
+    agent["optim"] = {"optimizer": optimizer, "epochs": epochs, "minibatch_size": minibatch_size,
+                      "max_grad_norm": grad_norm}  # fmt: skip

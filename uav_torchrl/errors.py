@@ -57,6 +57,12 @@ class TrainingDivergedError(RuntimeError):
     """The policy's parameters or a loss turned NaN or infinite during training."""
 
 
+class ComponentError(ValueError):
+    """A user's component whose outputs the framework cannot use (a loss term that is not a
+    scalar or carries no gradient, an update that changed no parameter, a metric that is not a
+    number): the message names the component's ``_target_`` and the key."""
+
+
 def user_error(err: BaseException) -> BaseException | None:
     """The error a user can fix behind ``err`` (a :class:`ConfigError`, another
     ``ValueError``, a missing file), looking through the wrappers Hydra's ``instantiate`` adds;

@@ -138,7 +138,8 @@ def test_resuming_with_another_agent_names_the_choice_first_on_one_short_line(tm
         ("train", ["agent=sac"],
          "error: agent=sac is not an option of agent: allowed cadrl, "),
         ("train", ["agent/loss=trpx"],
-         "error: agent/loss=trpx is not an option of agent/loss: allowed ppo, trpo, "),
+         "error: agent/loss=trpx is not an option of agent/loss: allowed a2c, kl_ppo, ppo, "
+         "reinforce, trpo, "),
         ("train", ["seed=abc"], "error: seed='abc' is not an int: allowed an int in [0, inf)"),
         ("train", ["trainer.total_frames=[1"], "error: cannot parse the override "
                                                "'trainer.total_frames=[1': "),

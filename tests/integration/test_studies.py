@@ -93,8 +93,8 @@ def test_budget_picks_the_trainer_preset_with_the_agents_own_specialisation():
 
 
 def test_a_joblib_study_writes_its_jobs_reports_them_and_keeps_them_when_launched_again(tmp_path):
-    args = ["-m", "experiment=ablation_loss", "budget=smoke", "seed=0", *TINY,
-            "logger=wandb", "hydra.sweep.dir=study"]  # fmt: skip
+    args = ["-m", "experiment=ablation_loss", "budget=smoke", "seed=0", "agent/loss=trpo,ppo",
+            *TINY, "logger=wandb", "hydra.sweep.dir=study"]  # fmt: skip
     out = train(tmp_path, *args)
     assert out.returncode == 0, out.stderr[-3000:]
     sweep = tmp_path / "study"
@@ -187,7 +187,7 @@ def test_the_optuna_sweeper_minimises_the_cost_the_runs_return(tmp_path):
              for job in jobs(tmp_path / "study")]  # fmt: skip
     assert len(costs) == 2
     assert result["best_value"] == pytest.approx(min(costs))
-    assert set(result["best_params"]) == {"agent.loss.max_kl", "agent.loss.critic_lr",
+    assert set(result["best_params"]) == {"agent.loss.max_kl", "agent.optim.optimizer.lr",
                                           "agent.lmbda"}  # fmt: skip
 
 

@@ -134,7 +134,7 @@ def test_bad_trainer_values_are_clear_errors(tmp_path, name, value):
 
 
 def test_ppo_loss_swaps_from_the_command_line(tmp_path):
-    run(tmp_path, "agent/loss=ppo", "trainer.total_frames=2000", "agent.loss.epochs=2").run()
+    run(tmp_path, "agent/loss=ppo", "trainer.total_frames=2000", "agent.optim.epochs=2").run()
     rows = read_rows(tmp_path / "run" / "metrics.csv", 10**9)
     assert "loss/objective" in rows[0] and "loss/kl" not in rows[0]
 

@@ -18,6 +18,7 @@ from uav_torchrl.envs import make_uav_env
 from uav_torchrl.envs.gym_task import make_gym_env
 from uav_torchrl.errors import ConfigError
 from uav_torchrl.modules import as_critic, make_critic
+from uav_torchrl.objectives import TRPOLoss
 
 
 def composed(*overrides: str):
@@ -86,7 +87,7 @@ def test_a_plain_critic_is_wrapped_and_a_wrong_module_refused() -> None:
 
 def test_cadrl_builds_user_components(env) -> None:
     agent = CADRL(
-        env, loss=partial(_rule), critic=partial(TinyCritic, width=6),
+        env, loss=TRPOLoss, critic=partial(TinyCritic, width=6),
         actor={"trunk": partial(NoWidthTrunk), "schedule_head": "linear"},
     )  # fmt: skip
     assert isinstance(agent.critic.module, TinyCritic)
@@ -132,10 +133,6 @@ def test_a_gymnasium_id_of_a_user_module(tmp_path, monkeypatch) -> None:
     assert env.max_episode_steps == 7
     with pytest.raises(ValueError, match=r"env.id='no_such_module:X-v0': cannot import"):
         make_gym_env("no_such_module:X-v0")
-
-
-def _rule(actor, critic, gamma, lmbda):  # an update rule that does nothing
-    return lambda batch: {}
 
 
 def test_a_node_inside_a_component_is_built_as_it_is() -> None:
@@ -214,3 +211,37 @@ def test_an_agent_error_about_the_trainer_names_the_trainer_key(env) -> None:
     cfg = composed("agent=mlcadrl").agent  # 75 envs wanted, 4 given
     with pytest.raises(ConfigError, match=r"^trainer\.num_envs=4 "):
         make_agent(cfg, env=env, device="cpu")
+
+
+# CADRL's update rules as the configs wrote them before agent.loss was a LossModule (issue 31)
+OLD_RULES = {
+    "trpo": {"_target_": "uav_torchrl.agents.cadrl.TRPOUpdate", "_partial_": True, "max_kl": 0.01,
+             "damping": 0.1, "cg_iters": 10, "backtrack_iters": 10, "backtrack_coeff": 0.5,
+             "kl_constraint": "separate", "critic_lr": 0.001, "critic_epochs": 3,
+             "minibatch_size": 64, "normalize_advantage": True, "fisher_fraction": 0.1,
+             "fvp": "gauss_newton"},
+    "ppo": {"_target_": "uav_torchrl.agents.cadrl.PPOUpdate", "_partial_": True,
+            "clip_epsilon": 0.2, "entropy_coef": 0.0, "critic_coef": 0.5, "lr": 3.0e-4,
+            "epochs": 10, "minibatch_size": 64, "max_grad_norm": 0.5, "normalize_advantage": True},
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("loss", sorted(OLD_RULES))
+def test_an_old_update_rule_upgrades_to_the_loss_and_optim_of_today(env, loss) -> None:
+    from uav_torchrl.components import upgraded
+
+    new = OmegaConf.to_container(composed(f"agent/loss={loss}").agent, resolve=True)
+    old = {k: v for k, v in new.items() if k not in ("optim", "value_estimator")}
+    old["loss"] = OLD_RULES[loss]
+    assert upgraded(old) == {k: v for k, v in new.items() if k != "value_estimator"}
+    assert upgraded(new) == new
+
+
+def test_a_target_that_cannot_be_imported_names_its_node(env) -> None:
+    cfg = composed("agent.actor.trunk._target_=my_ext.Nope").agent
+    with pytest.raises(ConfigError, match=r"^agent\.actor\.trunk\._target_='my_ext\.Nope' "
+                                          r"cannot be imported \(No module named 'my_ext'\)"):
+        make_agent(cfg, env=env, device="cpu")
+    agent = make_agent(composed("agent.loss._target_=my_ext.Nope").agent, env=env, device="cpu",
+                       loss=None, optim=None)  # not built: not imported
+    assert agent.rule is None

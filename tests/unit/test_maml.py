@@ -1,16 +1,15 @@
 """MAML around CADRL's actor: per-task parameters, the vectorised and looped paths, the inner
 step, the exact second-order meta-gradient and meta-Fisher, the outer TRPO step."""
 
-import functools
-
 import pytest
 import torch
 
-from uav_torchrl.agents.cadrl import CADRL, TRPOUpdate
+from uav_torchrl.agents.cadrl import CADRL
 from uav_torchrl.envs import TaskSampler, UAVDataCollectionEnv, UAVEnvConfig
 from uav_torchrl.meta import MAML, Adaptation, MetaTRPO, TaskPolicy
 from uav_torchrl.meta.adaptation import per_env, phase_batch
 from uav_torchrl.meta.maml import flat, unflat
+from uav_torchrl.objectives import TRPOLoss
 from uav_torchrl.objectives.functional import get_flat_params, set_flat_params
 from uav_torchrl.objectives.heads import head_kls
 
@@ -29,7 +28,7 @@ def setup(actor_options=None, seed=0):
     env = UAVDataCollectionEnv(cfg, batch_size=[N_TASKS * K], seed=seed)
     env.set_tasks(per_env(TaskSampler(cfg, 2, 4, seed=seed).sample(N_TASKS), K))
     options = {"trunk_cells": [16], **(actor_options or HEADS[0])}
-    actor = CADRL(env, functools.partial(TRPOUpdate), actor=options).actor
+    actor = CADRL(env, TRPOLoss, actor=options).actor
     return env, actor
 
 

@@ -1,6 +1,5 @@
 """Actor and critic: spec-driven heads, masking, log-probs, deterministic mode, the joint head."""
 
-import functools
 import math
 
 import pytest
@@ -12,7 +11,7 @@ from torchrl.envs import GymEnv
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from tests.conftest import make_env
-from uav_torchrl.agents.cadrl import CADRL, TRPOUpdate
+from uav_torchrl.agents.cadrl import CADRL
 from uav_torchrl.agents.heuristics import random_policy
 from uav_torchrl.envs import UAVDataCollectionEnv, UAVEnvConfig
 from uav_torchrl.envs import keys as K
@@ -24,6 +23,7 @@ from uav_torchrl.modules import (
     make_actor,
     make_critic,
 )
+from uav_torchrl.objectives import TRPOLoss
 
 HEADS = ["factorized", "joint"]
 N_REAL = 3  # n_sensors; max_sensors = 5 pads two
@@ -229,7 +229,7 @@ def test_sensor_scorer_is_shared_by_the_sensors():
 
 def test_per_sensor_schedule_head_adds_the_scores_to_the_linear_logits():
     env = UAVDataCollectionEnv(UAVEnvConfig(n_sensors=4), batch_size=[3], seed=0)
-    agent = CADRL(env, functools.partial(TRPOUpdate), actor={"schedule_head": "per_sensor"})
+    agent = CADRL(env, TRPOLoss, actor={"schedule_head": "per_sensor"})
     td = env.reset()
     net = agent.actor.module[0].module[0].module  # PolicyNetwork
     features = net.trunk(td["observation"])
@@ -241,7 +241,7 @@ def test_per_sensor_schedule_head_adds_the_scores_to_the_linear_logits():
     with pytest.raises(
         ValueError, match=r"actor.schedule_head='mlp' is unknown: allowed one of \['auto', 'linear'"
     ):
-        CADRL(env, functools.partial(TRPOUpdate), actor={"schedule_head": "mlp"})
+        CADRL(env, TRPOLoss, actor={"schedule_head": "mlp"})
     with pytest.raises(ValueError, match="discrete_head='factorized'"):
-        CADRL(env, functools.partial(TRPOUpdate),
+        CADRL(env, TRPOLoss,
               actor={"schedule_head": "per_sensor", "discrete_head": "joint"})  # fmt: skip

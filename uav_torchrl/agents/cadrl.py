@@ -1,8 +1,9 @@
 """CADRL (paper IV-B.1, SPEC 4): the spec-driven hybrid actor, a critic, GAE, and an update rule.
 
-The update rule is the ``agent/loss`` config choice: :class:`TRPOUpdate` (the paper: TRPO on the
-actor heads, the critic by Adam regression on GAE targets in minibatches) or :class:`PPOUpdate`
-(TorchRL's ``ClipPPOLoss`` on the same actor and critic), so a loss swaps from the command line.
+The update is any TorchRL ``LossModule``, the ``agent/loss`` config choice (``trpo``: the paper's
+TRPO, :class:`~uav_torchrl.objectives.TRPOLoss`; ``ppo``, ``kl_ppo``, ``a2c``, ``reinforce``:
+TorchRL's), optimised as ``agent/optim`` says (:class:`~uav_torchrl.agents.update.LossUpdate`),
+so a loss swaps from the command line.
 """
 
 from __future__ import annotations
@@ -16,9 +17,9 @@ import torch
 from tensordict import TensorDictBase
 from torch import nn
 from torchrl.envs import EnvBase
-from torchrl.objectives import ClipPPOLoss, ValueEstimators
 
 from uav_torchrl.agents.base import Agent
+from uav_torchrl.agents.update import LossUpdate
 from uav_torchrl.agents.warm_start import run_warm_start
 from uav_torchrl.components import build
 from uav_torchrl.envs import TaskSampler, UAVDataCollectionEnv
@@ -34,155 +35,21 @@ from uav_torchrl.modules import (
     make_logits,
     make_trunk,
 )
-from uav_torchrl.objectives import TRPOLoss, fit_critic
 from uav_torchrl.training.checkpoint import CheckpointError, load_checkpoint
 from uav_torchrl.training.resume import checkpoint_path
 
 
-def _minibatches(n: int, size: int, device: torch.device) -> list[torch.Tensor]:
-    """A random partition of ``range(n)`` into chunks of ``size`` (torch's global RNG)."""
-    return list(torch.randperm(n, device=device).split(size))
-
-
-def _normalized(advantage: torch.Tensor) -> torch.Tensor:
-    return (advantage - advantage.mean()) / (advantage.std() + 1e-8)
-
-
-class TRPOUpdate:
-    """One TRPO iteration on an on-policy batch ``[B, T]`` (Schulman et al., 2015): GAE, the
-    natural-gradient actor step with a KL line search, then ``critic_epochs`` of Adam on the
-    critic in minibatches of ``minibatch_size``.
-
-    Args:
-        actor, critic: the agent's modules.
-        gamma, lmbda: GAE discount and lambda.
-        max_kl, damping, cg_iters, backtrack_iters, backtrack_coeff, kl_constraint,
-            fisher_fraction, fvp: TRPO options (see :class:`~uav_torchrl.objectives.TRPOLoss`).
-        critic_lr, critic_epochs, minibatch_size: the critic's regression.
-        normalize_advantage: standardise advantages over the batch before the actor step.
-    """
-
-    def __init__(
-        self, actor: nn.Module, critic: nn.Module, *, gamma: float = 0.99, lmbda: float = 0.95,
-        max_kl: float = 0.01, damping: float = 0.1, cg_iters: int = 10, backtrack_iters: int = 10,
-        backtrack_coeff: float = 0.5, kl_constraint: str = "joint", fisher_fraction: float = 1.0,
-        fvp: str = "gauss_newton", critic_lr: float = 1e-3,
-        critic_epochs: int = 5, minibatch_size: int = 64, normalize_advantage: bool = True,
-    ) -> None:  # fmt: skip
-        check_number("critic_lr", critic_lr, 0.0, low_open=True, high_open=True)
-        check_number("critic_epochs", critic_epochs, 1, integer=True)
-        check_number("minibatch_size", minibatch_size, 1, integer=True)
-        self.loss = TRPOLoss(
-            actor, critic, max_kl=max_kl, damping=damping, cg_iters=cg_iters,
-            backtrack_iters=backtrack_iters, backtrack_coeff=backtrack_coeff,
-            kl_constraint=kl_constraint, fisher_fraction=fisher_fraction, fvp=fvp,
-        )  # fmt: skip
-        self.loss.make_value_estimator(ValueEstimators.GAE, gamma=gamma, lmbda=lmbda)
-        self.critic = critic
-        self.optimizer = torch.optim.Adam(critic.parameters(), lr=critic_lr, fused=True)
-        self.critic_epochs, self.minibatch_size = critic_epochs, minibatch_size
-        self.normalize_advantage = normalize_advantage
-
-    def __call__(self, batch: TensorDictBase) -> dict[str, float]:
-        with torch.no_grad():
-            self.loss.value_estimator(batch)
-        flat = batch.reshape(-1)
-        actor_batch = flat.clone(False)
-        if self.normalize_advantage:
-            actor_batch.set("advantage", _normalized(flat.get("advantage")))
-        info = self.loss.update_actor(actor_batch)
-        metrics = {f"loss/{k}": float(v) for k, v in info.items()}
-        metrics.update(self._fit_critic(flat))
-        return metrics
-
-    def _fit_critic(self, flat: TensorDictBase) -> dict[str, float]:
-        (key,) = self.critic.in_keys
-        inputs, target = flat.get(key), flat.get("value_target").reshape(-1, 1)
-        return fit_critic(
-            self.critic.module,
-            self.optimizer,
-            inputs,
-            target,
-            self.critic_epochs,
-            self.minibatch_size,
-            self.loss.critic_coef,
-        )
-
-    def state_dict(self) -> dict[str, Any]:
-        return {"critic_optimizer": self.optimizer.state_dict()}
-
-    def load_state_dict(self, state: dict[str, Any]) -> None:
-        self.optimizer.load_state_dict(state["critic_optimizer"])
-
-
-class PPOUpdate:
-    """Clipped PPO (TorchRL ``ClipPPOLoss``) on the same actor and critic: ``epochs`` passes of
-    Adam over minibatches of the on-policy batch.
-
-    Args:
-        actor, critic: the agent's modules.
-        gamma, lmbda: GAE discount and lambda.
-        clip_epsilon, entropy_coef, critic_coef: ``ClipPPOLoss`` options.
-        lr, epochs, minibatch_size, max_grad_norm: the optimisation.
-        normalize_advantage: standardise advantages per minibatch (ClipPPOLoss's option).
-    """
-
-    def __init__(
-        self, actor: nn.Module, critic: nn.Module, *, gamma: float = 0.99, lmbda: float = 0.95,
-        clip_epsilon: float = 0.2, entropy_coef: float = 0.0, critic_coef: float = 0.5,
-        lr: float = 3e-4, epochs: int = 10, minibatch_size: int = 64, max_grad_norm: float = 0.5,
-        normalize_advantage: bool = True,
-    ) -> None:  # fmt: skip
-        check_number("clip_epsilon", clip_epsilon, 0.0, low_open=True, high_open=True)
-        check_number("entropy_coef", entropy_coef, 0.0, high_open=True)
-        check_number("critic_coef", critic_coef, 0.0, high_open=True)
-        check_number("lr", lr, 0.0, low_open=True, high_open=True)
-        check_number("epochs", epochs, 1, integer=True)
-        check_number("minibatch_size", minibatch_size, 1, integer=True)
-        check_number("max_grad_norm", max_grad_norm, 0.0, low_open=True, high_open=True)
-        self.loss = ClipPPOLoss(
-            actor, critic, clip_epsilon=clip_epsilon, entropy_bonus=entropy_coef > 0,
-            entropy_coeff=entropy_coef, critic_coeff=critic_coef,
-            normalize_advantage=normalize_advantage,
-        )  # fmt: skip
-        self.loss.make_value_estimator(ValueEstimators.GAE, gamma=gamma, lmbda=lmbda)
-        self.optimizer = torch.optim.Adam(self.loss.parameters(), lr=lr)
-        self.epochs, self.minibatch_size, self.max_grad_norm = epochs, minibatch_size, max_grad_norm
-
-    def __call__(self, batch: TensorDictBase) -> dict[str, float]:
-        sums: dict[str, float] = {}
-        count = 0
-        for _ in range(self.epochs):
-            with torch.no_grad():
-                self.loss.value_estimator(batch)
-            flat = batch.reshape(-1)
-            for idx in _minibatches(flat.numel(), self.minibatch_size, flat.device):
-                out = self.loss(flat[idx])
-                total = sum(v for k, v in out.items() if k.startswith("loss_"))
-                self.optimizer.zero_grad(set_to_none=True)
-                total.backward()
-                torch.nn.utils.clip_grad_norm_(self.loss.parameters(), self.max_grad_norm)
-                self.optimizer.step()
-                for k, v in out.items():
-                    if v.numel() == 1:
-                        sums[k] = sums.get(k, 0.0) + float(v.detach())
-                count += 1
-        return {f"loss/{k.removeprefix('loss_')}": v / count for k, v in sums.items()}
-
-    def state_dict(self) -> dict[str, Any]:
-        return {"optimizer": self.optimizer.state_dict()}
-
-    def load_state_dict(self, state: dict[str, Any]) -> None:
-        self.optimizer.load_state_dict(state["optimizer"])
-
-
 class CADRL(Agent):
     """The compound-action agent: actor (shared trunk, one head per action leaf), critic and an
-    update rule built by ``loss`` (a partial of :class:`TRPOUpdate` or :class:`PPOUpdate`).
+    update rule (:class:`~uav_torchrl.agents.update.LossUpdate`) of the loss ``loss``.
 
     Args:
         env: the training env (its action and observation specs shape the networks).
-        loss: builds the update rule from ``actor=`` and ``critic=`` (plus ``gamma``, ``lmbda``).
+        loss: the ``agent.loss`` component: a TorchRL ``LossModule`` class or factory, called
+            with the actor and critic (docs/extending.md); None builds no update rule (an
+            agent for evaluation: a checkpoint's policy needs no loss).
+        optim: options of :class:`~uav_torchrl.agents.update.LossUpdate`'s optimisation
+            (``optimizer``, ``epochs``, ``minibatch_size``, ``max_grad_norm``; ``agent.optim``).
         actor: keyword options of :func:`~uav_torchrl.modules.make_actor` (``trunk``: the trunk
             component, ``heads``: ``{"continuous", "categorical"}`` components, see
             docs/extending.md; a config from before them gives ``trunk_cells``, ``activation``,
@@ -196,6 +63,9 @@ class CADRL(Agent):
             :func:`~uav_torchrl.modules.as_critic` for what it may return), or a dict of
             :func:`~uav_torchrl.modules.make_critic`'s options (a config from before it).
         gamma, lmbda: GAE parameters (paper Table II: 0.99 and 0.95).
+        value_estimator: the advantage estimator, a key of
+            :data:`~uav_torchrl.agents.update.ESTIMATORS` (``gae``, ``td_lambda``, ``td0``,
+            ``td1``: TorchRL's), with ``gamma`` and ``lmbda``.
         tasks: domain randomisation (``agent=cadrl_dr``): task options of
             :meth:`~uav_torchrl.envs.TaskSampler.from_options`; every episode of the training
             env then plays a task drawn from them. None: the env's own task.
@@ -209,11 +79,14 @@ class CADRL(Agent):
         device: where the networks live.
     """
 
+    training_only = ("loss", "optim")
+
     def __init__(
-        self, env: EnvBase, loss: Callable[..., Any], actor: dict | None = None,
+        self, env: EnvBase, loss: Callable[..., Any] | None, actor: dict | None = None,
         critic: dict | None = None, gamma: float = 0.99, lmbda: float = 0.95,
         tasks: dict | None = None, init_from: str | None = None,
-        warm_start: dict | None = None, device: str | torch.device = "cpu",
+        warm_start: dict | None = None, optim: dict | None = None,
+        value_estimator: str = "gae", device: str | torch.device = "cpu",
     ) -> None:  # fmt: skip
         super().__init__()
         check_number("gamma", gamma, 0.0, 1.0)
@@ -224,8 +97,10 @@ class CADRL(Agent):
             self.actor = self._make_actor(env, obs_dim, mask_key, dict(actor or {}), device)
         self.critic = as_critic(build(critic, make_critic, "critic", observation_dim=obs_dim),
                                 device)  # fmt: skip
-        with config_scope("loss"):
-            self.rule = loss(actor=self.actor, critic=self.critic, gamma=gamma, lmbda=lmbda)
+        self.rule = None if loss is None else LossUpdate(
+            loss, self.actor, self.critic, gamma=gamma, lmbda=lmbda,
+            value_estimator=value_estimator, **dict(optim or {}),
+        )  # fmt: skip
         self.sampler: TaskSampler | None = None
         if tasks is not None:
             if not isinstance(env, UAVDataCollectionEnv):
@@ -323,19 +198,23 @@ class CADRL(Agent):
         ``tasks``, every env gets a new pending task, in play from its next reset after this
         one (the collector resets the envs whose episode ended in the batch before the batch
         is handed over, so those start one episode later)."""
+        if self.rule is None:
+            raise RuntimeError("this CADRL was built without a loss (for evaluation)")
         metrics = self.rule(batch)
         if self.sampler is not None:
             self._env.set_tasks(self.sampler.sample(self._env.num_envs))
         return metrics
 
     def checkpoint_state(self) -> dict[str, Any]:
-        state = {"modules": self.state_dict(), "optimizers": self.rule.state_dict()}
+        rule = {} if self.rule is None else self.rule.state_dict()
+        state = {"modules": self.state_dict(), "optimizers": rule}
         if self.sampler is not None:
             state["sampler"] = self.sampler.generator.get_state()
         return state
 
     def load_checkpoint_state(self, state: dict[str, Any]) -> None:
         self.load_state_dict(state["modules"])
-        self.rule.load_state_dict(state["optimizers"])
+        if self.rule is not None:
+            self.rule.load_state_dict(state["optimizers"])
         if self.sampler is not None:
             self.sampler.generator.set_state(state["sampler"])

@@ -32,7 +32,7 @@ from torch import Tensor
 from torchrl.objectives import LossModule
 from torchrl.objectives.utils import ValueEstimators, dispatch_value_estimator
 
-from uav_torchrl.errors import check_choice, check_number
+from uav_torchrl.errors import check_bool, check_choice, check_number
 from uav_torchrl.objectives.functional import (
     GaussNewtonFisher,
     HessianFisher,
@@ -83,6 +83,8 @@ class TRPOLoss(LossModule):
             its network's outputs (``get_dist_params``), and falls back otherwise.
         critic_coef: weight of ``loss_critic``.
         entropy_coef: weight of an entropy bonus in the surrogate (0: none).
+        normalize_advantage: standardise the advantages over the batch in
+            :meth:`update_actor` (their scale leaves the step unchanged, their mean does not).
 
     Keys: the batch carries the actor's inputs, the action leaves, their log-probs at collection
     (``sample_log_prob``, one key per leaf, summed), ``"advantage"`` and ``"value_target"``
@@ -140,6 +142,7 @@ class TRPOLoss(LossModule):
         fvp: FVPMethod = "gauss_newton",
         critic_coef: float = 1.0,
         entropy_coef: float = 0.0,
+        normalize_advantage: bool = False,
     ) -> None:
         check_choice("kl_constraint", kl_constraint, ("joint", "per_head", "separate"))
         check_choice("fvp", fvp, ("gauss_newton", "double_backprop"))
@@ -152,6 +155,7 @@ class TRPOLoss(LossModule):
         check_number("fisher_fraction", fisher_fraction, 0.0, 1.0, low_open=True)
         check_number("critic_coef", critic_coef, 0.0, high_open=True)
         check_number("entropy_coef", entropy_coef, 0.0, high_open=True)
+        check_bool("normalize_advantage", normalize_advantage)
         super().__init__()
         self._in_keys: list[NestedKey] | None = None
         self.convert_to_functional(actor_network, "actor_network")
@@ -165,6 +169,7 @@ class TRPOLoss(LossModule):
         )  # the distribution is built from the network's outputs
         self.fvp = fvp if split else "double_backprop"
         self.critic_coef, self.entropy_coef = critic_coef, entropy_coef
+        self.normalize_advantage = normalize_advantage
         log_prob_keys, action_keys = actor_network.log_prob_keys, actor_network.dist_sample_keys
         single = len(log_prob_keys) == 1
         self.set_keys(
@@ -345,6 +350,8 @@ class TRPOLoss(LossModule):
         """
         td = tensordict.select(*self.in_keys, self.tensor_keys.advantage, strict=False)
         advantage = self._advantage(tensordict).detach()
+        if self.normalize_advantage:
+            advantage = (advantage - advantage.mean()) / (advantage.std() + 1e-8)
         params = self._actor_params()
         if self.kl_constraint == "separate":
             return self._update_heads_separately(td, advantage, params)

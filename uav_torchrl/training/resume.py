@@ -52,6 +52,7 @@ ABSENT = {
     "agent.discrete": "argmax",  # DDPG's
     "agent.temperature": 1.0,
     "agent.critic_schedule_head": "linear",
+    "agent.value_estimator": "gae",  # CADRL's
 }
 _MISSING = object()
 # existing=: refuse (the default: a one-line error) | continue (keep a finished run, resume a

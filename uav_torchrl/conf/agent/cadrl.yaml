@@ -1,6 +1,7 @@
 # CADRL (paper IV-B.1): hybrid actor with a shared trunk, critic, GAE; the update rule is agent/loss.
 defaults:
-  - loss: trpo
+  - optim: adam                # agent/optim: its optimiser, epochs, minibatches and clipping (a loss may pick its own: trpo picks trpo; listed first so that it can)
+  - loss: trpo                 # agent/loss: the TorchRL LossModule of the update (trpo | ppo | kl_ppo | a2c | reinforce; docs/extending.md)
   - critic: mlp                # agent/critic: V(s) (docs/extending.md)
   - actor/trunk: mlp           # agent/actor/trunk: the actor's shared trunk
   - actor/heads/continuous: gaussian   # agent/actor/heads/continuous: loc and scale of a float leaf
@@ -16,3 +17,4 @@ actor:
   attention_heads: 2           # heads of the attention encoder
 gamma: 0.99                    # discount
 lmbda: 0.95                    # GAE lambda
+value_estimator: gae           # advantages and value targets: gae | td_lambda | td0 | td1 (TorchRL's estimators, with gamma and lmbda)

@@ -1,5 +1,5 @@
 # @package _global_
-# Ablation: CADRL's update rule, TRPO (the paper) against PPO (ClipPPOLoss).
+# Ablation: CADRL's update, TRPO (the paper) against TorchRL's losses on the same actor and critic: PPO (ClipPPOLoss), KL-penalty PPO (KLPENPPOLoss), A2C (A2CLoss), REINFORCE (ReinforceLoss); the heuristics and the planner on each run's episodes.
 # python -m uav_torchrl.train -m experiment=ablation_loss [budget=reduced|paper|smoke|default] [hydra/launcher=joblib|basic|submitit_local|submitit_slurm|ray]
 defaults:
   - override /budget: reduced
@@ -11,5 +11,5 @@ hydra:
     dir: outputs/experiments/ablation_loss/${trainer.name}
   sweeper:
     params:
-      agent/loss: trpo,ppo
+      agent/loss: trpo,ppo,kl_ppo,a2c,reinforce
       seed: 0,1,2

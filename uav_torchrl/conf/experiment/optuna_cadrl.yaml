@@ -22,5 +22,5 @@ hydra:
       seed: 0
     params:
       agent.loss.max_kl: tag(log, interval(0.002, 0.05))
-      agent.loss.critic_lr: tag(log, interval(1.0e-4, 3.0e-3))
+      agent.optim.optimizer.lr: tag(log, interval(1.0e-4, 3.0e-3))   # the critic's (agent/optim=trpo)
       agent.lmbda: choice(0.9, 0.95, 0.98)

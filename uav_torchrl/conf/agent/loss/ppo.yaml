@@ -1,11 +1,8 @@
-# Clipped PPO (TorchRL ClipPPOLoss) on the same actor and critic.
-_target_: uav_torchrl.agents.cadrl.PPOUpdate
-_partial_: true
+# Clipped PPO (TorchRL ClipPPOLoss) on the same actor and critic, by agent/optim (adam: 10 epochs of minibatches of 64).
+_target_: torchrl.objectives.ClipPPOLoss
 clip_epsilon: 0.2            # ratio clip
-entropy_coef: 0.0            # entropy bonus weight
-critic_coef: 0.5             # value-loss weight
-lr: 3.0e-4                   # Adam learning rate (actor and critic)
-epochs: 10                   # passes over the batch per iteration
-minibatch_size: 64           # minibatch size
-max_grad_norm: 0.5           # gradient clipping
+entropy_bonus: false         # add an entropy bonus to the loss
+entropy_coeff: 0.01          # its weight (with entropy_bonus: true)
+critic_coeff: 0.5            # value-loss weight
+loss_critic_type: smooth_l1  # value loss: smooth_l1 | l2 | l1
 normalize_advantage: true    # standardise advantages per minibatch
