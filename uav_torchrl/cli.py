@@ -16,7 +16,8 @@ Resolvers (registered on import, before Hydra composes a config):
 - ``${uav_groups:NAME,...}``: the options of config groups with their one-line summaries, for
   ``--help``; a primary config's name (``config``, ``evaluate``) stands for every group its
   defaults list names, each with the groups in its folder (``agent/loss``, ...), and the
-  launchers and sweepers Hydra can load.
+  launchers and sweepers Hydra can load; the options of the user's config dirs
+  (``hydra.searchpath``) are listed with the package's.
 - ``${uav_config:}``: the composed config (without ``hydra``) as ``key=value`` lines, one line
   (wrapped) per config node, for ``--help``.
 - ``${uav_mul:A,B,...}``, ``${uav_sum:A,B,...}``: products and sums of ints (an agent's budget
@@ -27,6 +28,7 @@ from __future__ import annotations
 
 import difflib
 import functools
+import importlib.resources
 import logging
 import os
 import shutil
@@ -59,20 +61,44 @@ HELP_WIDTH = 100
 
 
 # -- --help ---------------------------------------------------------------------------------------
+def config_dirs() -> list[Path]:
+    """The config dirs Hydra searches: :data:`CONF_DIR`, then those of the running app's
+    ``hydra.searchpath`` (``file://`` paths, relative to the working dir, and ``pkg://``
+    packages), so that ``--help`` lists a user's own options too."""
+    from hydra.core.hydra_config import HydraConfig
+
+    dirs = [CONF_DIR]
+    for entry in HydraConfig.get().searchpath if HydraConfig.initialized() else []:
+        scheme, _, where = str(entry).partition("://")
+        if scheme == "file":
+            found = Path(where)
+        elif scheme == "pkg":
+            try:
+                found = Path(str(importlib.resources.files(where.replace("/", "."))))
+            except (ImportError, TypeError):  # not an importable package: Hydra says so
+                continue
+        else:
+            continue
+        if found.is_dir() and found.resolve() not in [d.resolve() for d in dirs]:
+            dirs.append(found)
+    return dirs
+
+
 def group_options(group: str) -> list[tuple[str, str]]:
-    """``(option, summary)`` of a config group: its options (for ``hydra/*``, every one Hydra
-    can load, installed plugins' included) and the first comment line of their YAML files (a
+    """``(option, summary)`` of a config group: its options in every config dir
+    (:func:`config_dirs`; for ``hydra/*``, every one Hydra can load, installed plugins'
+    included) and the first comment line of their YAML files (the first dir's that has it; a
     ``# @package`` line is not one)."""
-    folder = CONF_DIR / group
-    names = {p.stem for p in folder.glob("*.yaml")}
+    folders = [d / group for d in config_dirs()]
+    names = {p.stem for folder in folders for p in folder.glob("*.yaml")}
     if group.startswith("hydra/"):
         names |= set(_hydra_options(group))
     if not names:
         raise ValueError(f"config group {group!r} does not exist under {CONF_DIR}")
     out = []
     for name in sorted(names):
-        path = folder / f"{name}.yaml"
-        lines = path.read_text().splitlines() if path.is_file() else []
+        path = next((f / f"{name}.yaml" for f in folders if (f / f"{name}.yaml").is_file()), None)
+        lines = path.read_text().splitlines() if path is not None else []
         lines = lines[1:] if lines and lines[0].startswith("# @package") else lines
         first = lines[0] if lines else ""
         out.append((name, first.removeprefix("#").strip() if first.startswith("#") else ""))
@@ -110,8 +136,8 @@ def config_groups(name: str) -> list[tuple[str, bool]]:
 
 
 def _with_subgroups(group: str) -> list[str]:
-    folder = CONF_DIR / group
-    subgroups = sorted({str(p.parent.relative_to(CONF_DIR)) for p in folder.rglob("*/*.yaml")})
+    subgroups = sorted({str(p.parent.relative_to(d)) for d in config_dirs()
+                        for p in (d / group).rglob("*/*.yaml")})  # fmt: skip
     return [group, *subgroups]
 
 

@@ -15,13 +15,14 @@ from pathlib import Path
 
 import hydra
 import torch
+from hydra._internal.utils import _locate  # what instantiate imports a _target_ with
 from hydra.core.hydra_config import HydraConfig
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
 from uav_torchrl.agents.base import Agent
 from uav_torchrl.cli import entry_point, one_line_hydra_errors
-from uav_torchrl.components import make_agent
+from uav_torchrl.components import check_targets, make_agent
 from uav_torchrl.errors import config_scope
 from uav_torchrl.training.checkpoint import CheckpointError, config_mismatch, load_checkpoint
 from uav_torchrl.training.evaluation import evaluate_policy, evaluation_report, format_table
@@ -47,7 +48,8 @@ def load_agent(checkpoint: Path, env_overrides: list[str], device: str,
         [o.removeprefix("env.") for o in env_overrides if o.startswith("env.")]))  # fmt: skip
     with config_scope("env"):  # the agent's own layout (an MLCADRL agent needs its I x K envs)
         env = instantiate(env_cfg, batch_size=[saved.trainer.num_envs], seed=seed, device=device)
-    agent = make_agent(saved.agent, env=env, device=device, **fresh_networks(saved.agent, payload))
+    agent = make_agent(saved.agent, env=env, device=device, **fresh_networks(saved.agent, payload),
+                       **evaluation_only(saved.agent))  # fmt: skip
     try:
         agent.load_checkpoint_state(payload["agent"])
     except (RuntimeError, KeyError, ValueError) as err:  # ValueError: TorchRL losses' params
@@ -71,12 +73,22 @@ def load_agent(checkpoint: Path, env_overrides: list[str], device: str,
     return agent, env_cfg, payload
 
 
+def evaluation_only(agent_cfg: DictConfig) -> dict[str, None]:
+    """None for the components of ``agent_cfg`` that only training uses (the agent class's
+    ``training_only``: CADRL's loss and optim), so that they are neither imported nor built."""
+    check_targets({"_target_": agent_cfg.get("_target_")}, "agent")
+    agent = _locate(agent_cfg._target_)
+    return {key: None for key in getattr(agent, "training_only", ()) if key in agent_cfg}
+
+
 def build_policy(cfg: DictConfig, env_overrides: list[str]):
     """``(env, policy, name)``: a heuristic from ``cfg.policy``, or the actor of
     ``cfg.checkpoint`` (for MLCADRL the unadapted meta-policy: ``meta_test`` adapts it) on its
     training env with ``env_overrides`` applied."""
     num_envs = min(cfg.eval.episodes, cfg.eval.num_envs)
     if not cfg.get("checkpoint"):
+        check_targets(cfg.env, "env")
+        check_targets(cfg.policy, "policy")
         with config_scope("env"):
             env = instantiate(cfg.env, batch_size=[num_envs], seed=cfg.seed, device=cfg.device)
         return env, instantiate(cfg.policy, env=env), None

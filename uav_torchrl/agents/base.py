@@ -32,6 +32,9 @@ class Agent(nn.Module):
     # demonstrations; they count in the run's budget) and that phase's metrics, logged at them.
     pretraining_frames: int = 0
     pretraining_metrics: dict[str, float] = {}  # noqa: RUF012 (read-only default)
+    # Config keys of components that only training uses (CADRL's loss and optim): a checkpoint
+    # is evaluated with None for them, so it evaluates where they cannot be imported.
+    training_only: tuple[str, ...] = ()
 
     @property
     def policy(self) -> nn.Module:

@@ -12,6 +12,7 @@ import functools
 import importlib.util
 import json
 import math
+import numbers
 import signal
 import time
 from collections.abc import Callable, Iterator
@@ -28,10 +29,11 @@ from torchrl.collectors import Collector
 from torchrl.envs import EnvBase, RewardSum, TransformedEnv
 from tqdm import tqdm
 
-from uav_torchrl.components import make_agent
+from uav_torchrl.components import check_targets, make_agent
 from uav_torchrl.envs import UAVDataCollectionEnv
 from uav_torchrl.envs import keys as K
 from uav_torchrl.errors import (
+    ComponentError,
     ConfigError,
     TrainingDivergedError,
     check_bool,
@@ -211,6 +213,7 @@ class Experiment:
 
     def _make_envs(self) -> None:
         cfg, t = self.cfg, self.cfg.trainer
+        check_targets(cfg.env, "env")
         self.env = instantiate(cfg.env, batch_size=[t.num_envs], seed=cfg.seed, device=cfg.device)
         self.eval_env = instantiate(
             cfg.env, batch_size=[t.eval_episodes], seed=cfg.seed + 1, device=cfg.device
@@ -373,7 +376,10 @@ class Experiment:
         if since_start < len(self._stagger):
             self.collector.reset(index=self._stagger[since_start])
         tick = time.perf_counter()
-        update = self.agent.update(batch)
+        try:
+            update = self.agent.update(batch)
+        except TrainingDivergedError as err:  # a loss term (the agent's message names it)
+            raise TrainingDivergedError(self._diverged([str(err)], self.iteration + 1)) from err
         if self.multi_process:
             self.collector.update_policy_weights_()
         self._time["update"] += time.perf_counter() - tick
@@ -398,22 +404,33 @@ class Experiment:
         return True
 
     def _check_finite(self, metrics: dict[str, float]) -> None:
-        """Stops the run before anything of a non-finite update is logged or checkpointed."""
+        """Stops the run before anything of a non-finite update is logged or checkpointed; a
+        metric that is not a number is the agent's error (one line naming it)."""
+        for key, value in metrics.items():
+            if not isinstance(value, numbers.Real):
+                raise ComponentError(f"agent._target_={self.cfg.agent.get('_target_')}: its "
+                                     f"update returned {key}={value!r}, not a number (metrics "
+                                     "are logged as numbers: float(...))")  # fmt: skip
         losses = {k: v for k, v in metrics.items() if k.startswith("loss/") and k not in MAY_BE_NAN}
         bad = [k for k, v in losses.items() if not math.isfinite(v)]
+        loss = OmegaConf.select(self.cfg, "agent.loss._target_", default=None)
+        if bad and loss is not None:
+            bad[-1] += f" (from agent.loss._target_={loss})"
         params = [p.detach().reshape(-1) for p in self.agent.parameters()]
         if params and not bool(torch.cat(params).isfinite().all()):
             bad.insert(0, "the agent's parameters")
-        if not bad:
-            return
+        if bad:
+            raise TrainingDivergedError(self._diverged(bad, self.iteration))
+
+    def _diverged(self, bad: list[str], iteration: int) -> str:
         kept = (
             f"the last good checkpoint, {self.ckpt_path} (iteration {self._good_iteration}), is "
             f"kept: resume={self.run_dir} continues from it"
             if self._good_iteration is not None
             else "no checkpoint had been written"
         )
-        raise TrainingDivergedError(
-            f"training turned non-finite at iteration {self.iteration} ({self.frames} frames): "
+        return (
+            f"training turned non-finite at iteration {iteration} ({self.frames} frames): "
             f"{', '.join(bad)}; nothing of this iteration was saved and {kept} (a smaller step, "
             "e.g. agent.loss.max_kl or the learning rates, may avoid it)"
         )
