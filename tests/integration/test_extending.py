@@ -14,6 +14,8 @@ from pathlib import Path
 import pytest
 import torch
 
+from uav_torchrl.training.logging import read_rows
+
 DOC = Path(__file__).resolve().parents[2] / "docs" / "extending.md"
 FENCE = re.compile(r"^```(\w+)(?: (file|example)=(\S+))?\n(.*?)^```$", re.M | re.S)
 
@@ -33,8 +35,13 @@ FILES, EXAMPLES = blocks()
 
 
 def test_the_doc_has_every_extension() -> None:
-    assert {"critic", "trunk", "env", "gym", "agent", "policy"} <= set(EXAMPLES)
+    assert {"critic", "trunk", "env", "gym", "agent", "policy", "torchrl_loss", "loss"} <= set(
+        EXAMPLES
+    )
     assert "my_conf/agent/reinforce.yaml" in FILES and "my_ext/critics.py" in FILES
+    assert "my_ext/losses.py" in FILES and "my_conf/agent/loss/pg.yaml" in FILES
+    code = FILES["my_ext/losses.py"].strip().splitlines()
+    assert 20 <= len(code) <= 40, len(code)  # a LossModule of one's own in 20-40 lines
 
 
 @pytest.fixture(scope="module")
@@ -112,3 +119,30 @@ def test_custom_policy(user_dir: Path) -> None:
     run_example("policy", user_dir)
     report = evaluated(user_dir, "circle")
     assert report["policy"] == "circle" and report["metrics"]["cost"]["n"] == 4
+
+
+def loss_rows(run: Path) -> list[dict]:
+    return read_rows(run / "metrics.csv", 10**9)
+
+
+def test_a_torchrl_loss_from_the_command_line(user_dir: Path) -> None:
+    run_example("torchrl_loss", user_dir)
+    saved = checkpoint(user_dir / "outputs" / "a2c")
+    assert saved["config"]["agent"]["loss"] == {"_target_": "torchrl.objectives.A2CLoss",
+                                                "entropy_coeff": 0.001}  # fmt: skip
+    assert saved["config"]["agent"]["optim"]["epochs"] == 1  # agent/optim=one_pass
+    rows = loss_rows(user_dir / "outputs" / "a2c")
+    assert all(isinstance(r["loss/objective"], float) for r in rows) and len(rows) == 4
+    assert evaluated(user_dir, "a2c_eval")["metrics"]["cost"]["n"] > 0
+
+
+def test_a_loss_module_of_ones_own(user_dir: Path) -> None:
+    run_example("loss", user_dir)
+    for run in ("pg", "pg_cartpole"):  # the UAV task's hybrid action, CartPole's categorical
+        saved = checkpoint(user_dir / "outputs" / run)
+        assert saved["config"]["agent"]["loss"]["_target_"] == "my_ext.losses.PolicyGradient"
+        assert saved["config"]["agent"]["optim"]["minibatch_size"] == 500  # its file's choice
+        rows = loss_rows(user_dir / "outputs" / run)
+        for key in ("loss/policy", "loss/value", "loss/entropy"):
+            assert all(isinstance(r[key], float) for r in rows), key
+    assert evaluated(user_dir, "pg_eval")["metrics"]["cost"]["n"] > 0
