@@ -7,9 +7,9 @@ from __future__ import annotations
 import pytest
 import torch
 from hydra import compose, initialize_config_dir
+from torchrl.envs.utils import RandomPolicy
 
 from tests.conftest import CONF_DIR
-from uav_torchrl.agents.heuristics import random_policy
 from uav_torchrl.training.evaluation import evaluate_policy
 from uav_torchrl.training.experiment import Experiment
 from uav_torchrl.training.logging import read_rows
@@ -71,6 +71,7 @@ def test_each_loss_learns_cartpole(tmp_path, loss):
     run = experiment(tmp_path / "run", *overrides)
     learned = run.run()["metrics"]["return"]["mean"]
     env = run.eval_env
-    env.set_seed(run.cfg.seed + 1)
-    random = evaluate_policy(env, random_policy(env), 16, env.max_episode_steps)
+    env.set_seed(run.cfg.seed + 1)  # the final evaluation's episodes
+    random = evaluate_policy(env, RandomPolicy(env.full_action_spec), 16, env.max_episode_steps)
+    print(f"{loss}: {learned:.1f}, random {random['return']['mean']:.1f}")
     assert learned > 4 * random["return"]["mean"], (learned, random["return"]["mean"])

@@ -32,7 +32,9 @@ def composed(*overrides):
 @pytest.mark.parametrize(
     "overrides",
     [
-        ["agent/loss=trpo"], ["agent/loss=ppo"], ["agent.actor.discrete_head=joint"],
+        ["agent/loss=trpo"], ["agent/loss=ppo"], ["agent/loss=kl_ppo"], ["agent/loss=a2c"],
+        ["agent/loss=reinforce"], ["agent/loss=ppo", "agent/optim=one_pass"],
+        ["agent.value_estimator=td_lambda"], ["agent.actor.discrete_head=joint"],
         ["agent.actor.continuous=normal"], ["agent.loss.kl_constraint=joint"],
         ["agent.actor.schedule_head=linear"], ["agent.actor.schedule_head=per_sensor"],
         ["agent.loss.kl_constraint=per_head"], ["agent.loss.fvp=double_backprop"],
