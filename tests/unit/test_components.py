@@ -239,9 +239,9 @@ def test_an_old_update_rule_upgrades_to_the_loss_and_optim_of_today(env, loss) -
 
 def test_a_target_that_cannot_be_imported_names_its_node(env) -> None:
     cfg = composed("agent.actor.trunk._target_=my_ext.Nope").agent
-    with pytest.raises(ConfigError, match=r"^agent\.actor\.trunk\._target_='my_ext\.Nope' "
-                                          r"cannot be imported \(No module named 'my_ext'\)"):
+    expected = r"^agent\.actor\.trunk\._target_='my_ext\.Nope' cannot be imported \(No module"
+    with pytest.raises(ConfigError, match=expected):
         make_agent(cfg, env=env, device="cpu")
-    agent = make_agent(composed("agent.loss._target_=my_ext.Nope").agent, env=env, device="cpu",
-                       loss=None, optim=None)  # not built: not imported
+    cfg = composed("agent.loss._target_=my_ext.Nope").agent
+    agent = make_agent(cfg, env=env, device="cpu", loss=None, optim=None)  # not imported
     assert agent.rule is None

@@ -59,6 +59,7 @@ ESTIMATORS = {
 # The names a loss's signature may give the actor and the critic, TorchRL's first.
 ACTOR_NAMES = ("actor_network", "actor", "policy_network", "policy")
 CRITIC_NAMES = ("critic_network", "value_network", "critic")
+FIELD = "agent.loss"  # the loss's config node, as the messages of a running update name it
 
 
 class LossUpdate:
@@ -75,14 +76,12 @@ class LossUpdate:
         epochs: passes over the batch an iteration (a gradient loss).
         minibatch_size: frames a step; None: the whole batch.
         max_grad_norm: the gradient's norm is clipped to it; None: no clipping.
-        field: the loss's config node, for messages.
     """
 
     def __init__(
         self, loss: Callable[..., Any], actor: nn.Module, critic: nn.Module, *, gamma: float,
         lmbda: float, value_estimator: str = "gae", optimizer: Callable[..., Any] | None = None,
         epochs: int = 1, minibatch_size: int | None = None, max_grad_norm: float | None = None,
-        field: str = "agent.loss",
     ) -> None:  # fmt: skip
         check_choice("value_estimator", value_estimator, tuple(ESTIMATORS))
         check_number("optim.epochs", epochs, 1, integer=True)
@@ -90,7 +89,7 @@ class LossUpdate:
             check_number("optim.minibatch_size", minibatch_size, 1, integer=True)
         if max_grad_norm is not None:
             check_number("optim.max_grad_norm", max_grad_norm, 0.0, low_open=True, high_open=True)
-        self.name, self.field = target_name(loss), field
+        self.name = target_name(loss)
         self.loss = for_composite_actions(self._build(loss, actor, critic))
         self._make_estimator(value_estimator, critic, gamma=gamma, lmbda=lmbda)
         self.critic = critic
@@ -131,7 +130,7 @@ class LossUpdate:
             what = ("its update_actor and the critic's regression changed nothing"
                     if self.own_actor_step else "the gradients of its loss_* terms are all zero, "
                     "or agent.optim's optimizer stepped nothing")  # fmt: skip
-            raise ComponentError(f"{self.field}._target_={self.name}: no parameter of the actor "
+            raise ComponentError(f"{FIELD}._target_={self.name}: no parameter of the actor "
                                  f"or critic changed in an iteration: {what}")  # fmt: skip
         return metrics
 
@@ -178,14 +177,14 @@ class LossUpdate:
         """The sum of the ``loss_*`` terms, each checked to be a finite scalar."""
         terms = {k: v for k, v in out.items() if k.startswith("loss_")}
         if not terms:
-            raise ComponentError(f"{self.field}._target_={self.name} gave no loss_* term (its "
+            raise ComponentError(f"{FIELD}._target_={self.name} gave no loss_* term (its "
                                  f"outputs: {sorted(out.keys())}): the framework steps their "
                                  "sum")  # fmt: skip
         for k, v in terms.items():
             self._number("forward", k, v)
         total = sum(terms.values())
         if not total.requires_grad:
-            raise ComponentError(f"{self.field}._target_={self.name}: its loss_* terms "
+            raise ComponentError(f"{FIELD}._target_={self.name}: its loss_* terms "
                                  f"{sorted(terms)} have no gradient (computed without one, or "
                                  "detached)")  # fmt: skip
         return total
@@ -194,12 +193,12 @@ class LossUpdate:
         """``value`` as a float, if it is a finite scalar; else the error that names it."""
         shape = list(value.shape) if isinstance(value, Tensor) else type(value).__name__
         if not isinstance(value, Tensor) or value.numel() != 1:
-            raise ComponentError(f"{self.field}._target_={self.name} gave {key} of shape "
+            raise ComponentError(f"{FIELD}._target_={self.name} gave {key} of shape "
                                  f"{shape}: every loss_* term must be a scalar (in its "
                                  f"{method}: reduce it, e.g. .mean())")  # fmt: skip
         number = float(value.detach())
         if not torch.isfinite(value.detach()).all():
-            raise TrainingDivergedError(f"{self.field}._target_={self.name} gave {key}={number}")
+            raise TrainingDivergedError(f"{FIELD}._target_={self.name} gave {key}={number}")
         return number
 
     def state_dict(self) -> dict[str, Any]:
