@@ -32,7 +32,9 @@ def composed(*overrides):
 @pytest.mark.parametrize(
     "overrides",
     [
-        ["agent/loss=trpo"], ["agent/loss=ppo"], ["agent.actor.discrete_head=joint"],
+        ["agent/loss=trpo"], ["agent/loss=ppo"], ["agent/loss=kl_ppo"], ["agent/loss=a2c"],
+        ["agent/loss=reinforce"], ["agent/loss=ppo", "agent/optim=one_pass"],
+        ["agent.value_estimator=td_lambda"], ["agent.actor.discrete_head=joint"],
         ["agent.actor.continuous=normal"], ["agent.loss.kl_constraint=joint"],
         ["agent.actor.schedule_head=linear"], ["agent.actor.schedule_head=per_sensor"],
         ["agent.loss.kl_constraint=per_head"], ["agent.loss.fvp=double_backprop"],
@@ -145,7 +147,7 @@ def test_bad_trainer_values_are_clear_errors(tmp_path, name, value):
 
 
 def test_ppo_loss_swaps_from_the_command_line(tmp_path):
-    run(tmp_path, "agent/loss=ppo", "trainer.total_frames=2000", "agent.loss.epochs=2").run()
+    run(tmp_path, "agent/loss=ppo", "trainer.total_frames=2000", "agent.optim.epochs=2").run()
     rows = read_rows(tmp_path / "run" / "metrics.csv", 10**9)
     assert "loss/objective" in rows[0] and "loss/kl" not in rows[0]
 

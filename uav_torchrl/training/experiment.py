@@ -18,6 +18,7 @@ import importlib.util
 import json
 import logging
 import math
+import numbers
 import shutil
 import signal
 import sys
@@ -37,10 +38,11 @@ from torchrl.envs import EnvBase
 from tqdm import tqdm
 from tqdm.contrib.logging import logging_redirect_tqdm
 
-from uav_torchrl.components import make_agent
+from uav_torchrl.components import check_targets, make_agent
 from uav_torchrl.envs import UAVDataCollectionEnv
 from uav_torchrl.envs import keys as K
 from uav_torchrl.errors import (
+    ComponentError,
     ConfigError,
     TrainingDivergedError,
     WorkerLostError,
@@ -232,6 +234,7 @@ class Experiment:
 
     def _make_envs(self) -> None:
         cfg, t = self.cfg, self.cfg.trainer
+        check_targets(cfg.env, "env")
         self.env = instantiate(cfg.env, batch_size=[t.num_envs], seed=cfg.seed, device=cfg.device)
         self.eval_env = instantiate(
             cfg.env, batch_size=[t.eval_episodes], seed=cfg.seed + 1, device=cfg.device
@@ -414,7 +417,10 @@ class Experiment:
             self.collector.reset(index=self._stagger[since_start])
             self._returns.reset(self._stagger[since_start])
         tick = time.perf_counter()
-        update = self.agent.update(batch)
+        try:
+            update = self.agent.update(batch)
+        except TrainingDivergedError as err:  # a loss term (the agent's message names it)
+            raise TrainingDivergedError(self._diverged([str(err)], self.iteration + 1)) from err
         self._time["update"] += time.perf_counter() - tick
         bar.update(batch.numel())
         if update is None:  # the agent needs more batches for this iteration
@@ -460,22 +466,33 @@ class Experiment:
                  self.cfg.trainer.total_frames, metrics["time/elapsed"], values)  # fmt: skip
 
     def _check_finite(self, metrics: dict[str, float]) -> None:
-        """Stops the run before anything of a non-finite update is logged or checkpointed."""
+        """Stops the run before anything of a non-finite update is logged or checkpointed; a
+        metric that is not a number is the agent's error (one line naming it)."""
+        for key, value in metrics.items():
+            if not isinstance(value, numbers.Real):
+                raise ComponentError(f"agent._target_={self.cfg.agent.get('_target_')}: its "
+                                     f"update returned {key}={value!r}, not a number (metrics "
+                                     "are logged as numbers: float(...))")  # fmt: skip
         losses = {k: v for k, v in metrics.items() if k.startswith("loss/") and k not in MAY_BE_NAN}
         bad = [k for k, v in losses.items() if not math.isfinite(v)]
+        loss = OmegaConf.select(self.cfg, "agent.loss._target_", default=None)
+        if bad and loss is not None:
+            bad[-1] += f" (from agent.loss._target_={loss})"
         params = [p.detach().reshape(-1) for p in self.agent.parameters()]
         if params and not bool(torch.cat(params).isfinite().all()):
             bad.insert(0, "the agent's parameters")
-        if not bad:
-            return
+        if bad:
+            raise TrainingDivergedError(self._diverged(bad, self.iteration))
+
+    def _diverged(self, bad: list[str], iteration: int) -> str:
         kept = (
             f"the last good checkpoint, {self.ckpt_path} (iteration {self._good_iteration}), is "
             f"kept: resume={self.run_dir} continues from it"
             if self._good_iteration is not None
             else "no checkpoint had been written"
         )
-        raise TrainingDivergedError(
-            f"training turned non-finite at iteration {self.iteration} ({self.frames} frames): "
+        return (
+            f"training turned non-finite at iteration {iteration} ({self.frames} frames): "
             f"{', '.join(bad)}; nothing of this iteration was saved and {kept} (a smaller step, "
             "e.g. agent.loss.max_kl or the learning rates, may avoid it)"
         )

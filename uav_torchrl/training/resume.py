@@ -51,6 +51,7 @@ ABSENT = {
     "agent.discrete": "argmax",  # DDPG's
     "agent.temperature": 1.0,
     "agent.critic_schedule_head": "linear",
+    "agent.value_estimator": "gae",  # CADRL's
 }
 _MISSING = object()
 SHOWN_CONFLICTS = 5  # keys named in a resume conflict (after the config group choices)
