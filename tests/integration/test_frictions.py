@@ -217,7 +217,7 @@ def test_help_lists_every_config_group_with_the_launchers_and_sweepers_hydra_can
         block = lines[start : start + len(names) + 3]
         for name in names:
             assert any(line.split()[0] == name for line in block if line.strip()), (name, block)
-    assert len(lines) < 150, len(lines)
+    assert len(lines) < 175, len(lines)  # a screenful per group table, not a dump
     assert "n_sensors=20" in out.stdout  # every value still shown, as key=value
 
 

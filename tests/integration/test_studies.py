@@ -42,6 +42,10 @@ def jobs(sweep):
     return sorted(p for p in sweep.iterdir() if p.is_dir() and (p / "metrics.csv").is_file())
 
 
+# The studies that continue another's jobs in its folder, and that study.
+CONTINUES = {"meta_budget_3000": "meta_budget"}
+
+
 def test_the_paper_studies_and_ablations_are_all_there():
     assert {"fig3_convergence", "fig4_sensors", "fig5_sample_rate", "fig6_tasks",
             "fig7_task_change", "ablation_loss", "ablation_discrete_head", "ablation_schedule_head",
@@ -53,22 +57,31 @@ def test_the_paper_studies_and_ablations_are_all_there():
 def test_every_study_composes_with_each_of_its_sweep_values(study):
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
         cfg = compose("config", overrides=[f"experiment={study}"], return_hydra_config=True)
-        assert cfg.logger.group == study and cfg.existing == "continue"
+        # a study that continues another's jobs (meta_budget_3000) has its folder and group
+        continued = CONTINUES.get(study)
+        assert cfg.logger.group == (continued or study) and cfg.existing == "continue"
         # a validation study carries its own published budget (not budget=...)
         validation = study.startswith("validate_")
         assert (
             cfg.trainer.name == "validation"
             if validation
-            else cfg.trainer.name in ("reduced", "default")
+            else cfg.trainer.name in ("reduced", "default", "paper")
         )
         assert OmegaConf.to_container(cfg.hydra.sweep)["dir"].startswith(
-            f"outputs/experiments/{study}/"
+            f"outputs/experiments/{continued or study}/"
         )
         params = cfg.hydra.sweeper.params
         assert params, study
         if study.startswith("optuna"):
             return
-        assert "seed" in params and len(str(params.seed).split(",")) >= 3
+        seeds = str(params.seed).split(",")
+        if continued:  # some of that study's seeds, trained on
+            base = compose("config", overrides=[f"experiment={continued}"],
+                           return_hydra_config=True)  # fmt: skip
+            assert set(seeds) <= set(str(base.hydra.sweeper.params.seed).split(","))
+            assert cfg.trainer.total_frames > base.trainer.total_frames
+        else:
+            assert "seed" in params and len(seeds) >= 3
         for key, values in params.items():
             for value in str(values).split(","):
                 budget = [] if validation else ["budget=smoke"]

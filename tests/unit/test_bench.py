@@ -163,7 +163,8 @@ def test_the_offpolicy_section_says_whether_ours_is_at_least_sb3(tmp_path):
                "uav_frames": 20000}  # fmt: skip
     text = offpolicy.markdown(results, "python -m uav_torchrl.bench offpolicy", "a machine")
     assert (
-        "Ours / SB3: **1.09x** (met" in text and "| `dqn` | 500 | 10 | 200,000 | 6.7 min |" in text
+        "Ours / SB3: **1.09x** by the wall clock (met" in text
+        and "| `dqn` | 500 | 600 | 10 | 200,000 | 6.7 min | 5.0 min |" in text
     )
     results["cartpole"]["sb3_median"] = 800.0
     assert "(NOT met" in offpolicy.markdown(results, "cmd", "a machine")

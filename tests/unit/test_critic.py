@@ -61,14 +61,15 @@ class _Residual(nn.Module):
 
 
 @pytest.mark.parametrize(
-    "net",
-    [_Residual(), nn.Sequential(nn.Linear(8, 4), nn.LayerNorm(4), nn.Linear(4, 1)),
-     nn.Sequential(nn.Linear(8, 4), nn.ELU(alpha=0.5), nn.Linear(4, 1))],
+    "make",
+    [_Residual, lambda: nn.Sequential(nn.Linear(8, 4), nn.LayerNorm(4), nn.Linear(4, 1)),
+     lambda: nn.Sequential(nn.Linear(8, 4), nn.ELU(alpha=0.5), nn.Linear(4, 1))],
     ids=["residual", "layernorm", "elu_alpha"],
 )  # fmt: skip
-def test_a_critic_the_written_out_gradients_do_not_cover_trains_through_autograd(net):
+def test_a_critic_the_written_out_gradients_do_not_cover_trains_through_autograd(make):
+    torch.manual_seed(0)  # the network's initialisation too: not the collection order's RNG
+    net = make()
     assert mlp_layers(net) is None
-    torch.manual_seed(0)
     x = torch.randn(256, 8)
     y = x[:, :1] * 2.0
     opt = torch.optim.Adam(net.parameters(), lr=1e-2)

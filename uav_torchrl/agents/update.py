@@ -141,14 +141,19 @@ class LossUpdate:
         flat = batch.reshape(-1)
         info = self.loss.update_actor(flat)
         metrics = {f"loss/{k}": self._number("update_actor", k, v) for k, v in info.items()}
+        metrics.update(self.regress_critic(flat))
+        return metrics
+
+    def regress_critic(self, flat: TensorDictBase) -> dict[str, float]:
+        """The critic regressed on the ``value_target`` of ``flat`` (``[N]``, the estimator's
+        output) by ``agent.optim`` (:func:`fit_critic`)."""
         (key,) = self.critic.in_keys
         target = getattr(self.loss.tensor_keys, "value_target", "value_target")
         size = self.minibatch_size or flat.numel()
-        metrics.update(fit_critic(
+        return fit_critic(
             self.critic.module, self.optimizer, flat.get(key), flat.get(target).reshape(-1, 1),
             self.epochs, size, getattr(self.loss, "critic_coef", 1.0),
-        ))  # fmt: skip
-        return metrics
+        )  # fmt: skip
 
     def _steps(self, batch: TensorDictBase) -> dict[str, float]:
         """``epochs`` passes of minibatch steps on the sum of the ``loss_*`` terms."""

@@ -163,7 +163,7 @@ def _cadrl_parts(exp: Experiment, repeats: int) -> dict[str, dict]:
     critic = rule.critic.module
     adam = floors.adam_state(critic)
     obs, target = flat.get(K.OBSERVATION), flat.get("value_target").reshape(-1, 1)
-    epochs = rule.critic_epochs
+    epochs = rule.epochs
     nxt = batch.get("next")
     random_action = env.full_action_spec.rand()
     random_action.update(env.reset().select(*env.observation_keys))
@@ -207,7 +207,7 @@ def _cadrl_parts(exp: Experiment, repeats: int) -> dict[str, dict]:
         "pass": batch_pass,
         "fisher set-up": fisher_setup,
         "fisher pass": fisher_pass,
-        "critic": lambda: rule._fit_critic(flat),
+        "critic": lambda: rule.regress_critic(flat),
         "critic floor": critic_floor,
         "evaluation": lambda: exp._evaluate(prefix="eval/"),
         "evaluation floor": lambda: floors.slot_loop(exp.eval_env, greedy, env.max_episode_steps),
