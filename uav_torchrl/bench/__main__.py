@@ -114,7 +114,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--settings", nargs="+", default=list(train_bench.SETTINGS),
                         help="train: the trainer presets of CADRL's parts")  # fmt: skip
     parser.add_argument("--no-meta", action="store_true", help="train: without MLCADRL's part")
-    parser.add_argument("--frames", type=int, default=50_000, help="offpolicy: CartPole frames")
+    parser.add_argument("--frames", type=int, default=50_176,
+                        help="offpolicy: CartPole frames (whole batches of 256)")  # fmt: skip
     parser.add_argument("--uav-frames", type=int, default=20_000,
                         help="offpolicy: frames of each UAV agent's run")  # fmt: skip
     args = parser.parse_args(argv)

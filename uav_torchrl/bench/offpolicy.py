@@ -276,7 +276,7 @@ def load() -> str:
     return " ".join(f"{x:.2f}" for x in os.getloadavg())
 
 
-def run(frames: int = 50_000, repeats: int = 3, uav_frames: int = 20_000,
+def run(frames: int = 50_176, repeats: int = 3, uav_frames: int = 20_000,
         agents: tuple[str, ...] = UAV_AGENTS, part_repeats: int = 5) -> dict:  # fmt: skip
     """Every measurement: ``cartpole`` (ours and SB3's frames/s, ``repeats`` runs of each
     alternated, with their medians), ``parts`` and ``floor`` (ms), ``uav`` (per agent)."""
