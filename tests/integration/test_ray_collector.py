@@ -95,17 +95,24 @@ def test_dqn_trains_with_ray_workers_that_hold_its_exploration_state(tmp_path):
     assert report["frames"] == 4000 and report["metrics"]["cost"]["n"] == 4
 
 
-def test_a_sigterm_to_all_of_a_ray_runs_processes_stops_it_resumably(tmp_path):
-    """Slurm's SIGTERM reaches every process of a job, the Ray workers' too: the run keeps the
-    iterations it completed, exits 143 and leaves no process behind; a resume finishes it."""
+def _started_ray_run(tmp_path, frames):
+    """A Ray run of ``frames`` in ``tmp_path/run``, its own session, once its first checkpoint
+    is written: ``(its command, its process)``."""
     args = [sys.executable, "-m", "uav_torchrl.train", *RAY, *NETS, "compare_baselines=false"]
-    proc = subprocess.Popen([*args, "trainer.total_frames=40000", "hydra.run.dir=run"],
+    proc = subprocess.Popen([*args, f"trainer.total_frames={frames}", "hydra.run.dir=run"],
                             cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             start_new_session=True)  # fmt: skip
     ckpt = tmp_path / "run" / "checkpoints" / "last.pt"
     deadline = time.time() + 300
     while not ckpt.exists() and time.time() < deadline:
         time.sleep(0.2)
+    return args, proc
+
+
+def test_a_sigterm_to_all_of_a_ray_runs_processes_stops_it_resumably(tmp_path):
+    """Slurm's SIGTERM reaches every process of a job, the Ray workers' too: the run keeps the
+    iterations it completed, exits 143 and leaves no process behind; a resume finishes it."""
+    args, proc = _started_ray_run(tmp_path, 40000)
     os.killpg(proc.pid, signal.SIGTERM)
     out = proc.communicate(timeout=120)[0].decode()
     assert proc.returncode == 128 + signal.SIGTERM, out[-2000:]
@@ -119,7 +126,7 @@ def test_a_sigterm_to_all_of_a_ray_runs_processes_stops_it_resumably(tmp_path):
         time.sleep(0.5)
     else:
         pytest.fail("processes of the run's group outlived it")
-    frames = torch.load(ckpt, weights_only=False)["frames"]
+    frames = torch.load(tmp_path / "run" / "checkpoints" / "last.pt", weights_only=False)["frames"]
     done = subprocess.run([*args, "resume=run", f"trainer.total_frames={frames + 1000}"],
                           cwd=tmp_path, capture_output=True, text=True, timeout=600)  # fmt: skip
     assert done.returncode == 0, done.stderr[-3000:]
@@ -172,14 +179,7 @@ def test_a_ray_worker_killed_mid_run_stops_the_run_at_once_with_a_checkpoint(tmp
     """A worker lost on a cluster (SIGKILL here): the run checkpoints its last complete iteration
     and exits 4 with the resume command within seconds, not after the weight sync's time-out;
     the resume finishes it."""
-    args = [sys.executable, "-m", "uav_torchrl.train", *RAY, *NETS, "compare_baselines=false"]
-    proc = subprocess.Popen([*args, "trainer.total_frames=400000", "hydra.run.dir=run"],
-                            cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                            start_new_session=True)  # fmt: skip
-    ckpt = tmp_path / "run" / "checkpoints" / "last.pt"
-    deadline = time.time() + 300
-    while not ckpt.exists() and time.time() < deadline:
-        time.sleep(0.2)
+    args, proc = _started_ray_run(tmp_path, 400000)
     workers = subprocess.run(["pgrep", "-s", str(proc.pid), "-f", "ray::RayWorker"],
                              capture_output=True, text=True).stdout.split()  # fmt: skip
     assert workers, "no Ray worker found"
@@ -190,7 +190,7 @@ def test_a_ray_worker_killed_mid_run_stops_the_run_at_once_with_a_checkpoint(tmp
     assert time.time() - killed < 60, "the run waited for a time-out"
     line = next(ln for ln in out.splitlines() if ln.startswith("error: "))
     assert "trainer.collector=ray" in line and "resume=" in line and "checkpoint" in line
-    frames = torch.load(ckpt, weights_only=False)["frames"]
+    frames = torch.load(tmp_path / "run" / "checkpoints" / "last.pt", weights_only=False)["frames"]
     assert f"({frames} frames)" in line
     done = subprocess.run([*args, "resume=run", f"trainer.total_frames={frames + 1000}"],
                           cwd=tmp_path, capture_output=True, text=True, timeout=600)  # fmt: skip

@@ -19,6 +19,7 @@ import json
 import platform
 import shlex
 import sys
+from collections.abc import Callable
 from datetime import date
 from pathlib import Path
 
@@ -126,21 +127,11 @@ def main(argv: list[str] | None = None) -> None:
         return
     if args.what == "offpolicy":
         results = offpolicy.run(args.frames, args.repeats, args.uav_frames)
-        section = offpolicy.markdown(results, command, f"{date.today().isoformat()}, {machine()}")
-        print(section)
-        if args.json:
-            args.json.write_text(json.dumps(results, indent=2))
-        if args.write:
-            write_section(args.write, section, "offpolicy", "Off-policy training speed (issue 29)")
+        _report(args, results, offpolicy.markdown, command, "Off-policy training speed (issue 29)")
         return
     if args.what == "meta":
         results = meta.run(repeats=args.repeats, device=args.device)
-        section = meta.markdown(results, command, f"{date.today().isoformat()}, {machine()}")
-        print(section)
-        if args.json:
-            args.json.write_text(json.dumps(results, indent=2))
-        if args.write:
-            write_section(args.write, section, "meta", "MLCADRL meta-iteration")
+        _report(args, results, meta.markdown, command, "MLCADRL meta-iteration")
         return
     kernels = tuple(k for k in args.kernels if k == "torch" or args.device == "cpu")
     if not kernels:
@@ -150,6 +141,18 @@ def main(argv: list[str] | None = None) -> None:
     print(section)
     if args.write:
         write_section(args.write, section)
+
+
+def _report(args: argparse.Namespace, results: dict, markdown_of: Callable[..., str],
+            command: str, title: str) -> None:  # fmt: skip
+    """Prints ``args.what``'s section, writes its JSON (``--json``) and its section of the
+    markdown file (``--write``, under ``title`` when it has none yet)."""
+    section = markdown_of(results, command, f"{date.today().isoformat()}, {machine()}")
+    print(section)
+    if args.json:
+        args.json.write_text(json.dumps(results, indent=2))
+    if args.write:
+        write_section(args.write, section, args.what, title)
 
 
 def _train(args: argparse.Namespace, command: str) -> None:
