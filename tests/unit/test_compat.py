@@ -16,7 +16,7 @@ import pytest
 import torch
 from torchrl.objectives import A2CLoss, ClipPPOLoss, KLPENPPOLoss, ValueEstimators
 
-from uav_torchrl.objectives.compat import for_composite_actions
+from uav_torchrl.objectives.compat import with_workarounds
 
 DOC = Path(__file__).resolve().parents[2] / "docs" / "torchrl_compat.md"
 FENCE = re.compile(r"^```python (file|repro)=(\S+)\n(.*?)^```$", re.M | re.S)
@@ -33,7 +33,7 @@ def setup_dir(tmp_path_factory) -> Path:
 
 
 def test_the_doc_reproduces_each_workaround():
-    assert set(REPROS) == {"a2c_in_keys", "a2c_entropy", "klpen_kl", "ppo_one_head"}
+    assert set(REPROS) == {"a2c_in_keys", "a2c_entropy", "klpen_kl", "ppo_one_head", "klpen_beta"}
 
 
 @pytest.mark.parametrize("name", sorted(REPROS))
@@ -60,7 +60,7 @@ def test_with_the_workarounds_each_loss_steps_the_composite_actor(setup_dir, mon
     from torchrl.modules import MaskedCategorical, TanhNormal
 
     policy = actor(move=TanhNormal, pick=MaskedCategorical)
-    loss = for_composite_actions(loss_class(policy, critic))
+    loss = with_workarounds(loss_class(policy, critic))
     loss.make_value_estimator(ValueEstimators.GAE, gamma=0.99, lmbda=0.95)
     out = loss(batch(policy))
     total = sum(v for k, v in out.items() if k.startswith("loss_"))
@@ -68,3 +68,39 @@ def test_with_the_workarounds_each_loss_steps_the_composite_actor(setup_dir, mon
     grads = [p.grad for p in policy.parameters()]
     assert all(g is not None and torch.isfinite(g).all() and g.abs().sum() > 0 for g in grads)
     assert isinstance(loss, loss_class)
+
+
+def test_klpen_beta_is_left_by_forward_and_adapted_by_the_rule(setup_dir, monkeypatch):
+    monkeypatch.syspath_prepend(str(setup_dir))
+    from composite import actor, batch, critic
+
+    policy = actor()
+    loss = with_workarounds(KLPENPPOLoss(policy, critic, dtarg=0.01))
+    loss.make_value_estimator(ValueEstimators.GAE, gamma=0.99, lmbda=0.95)
+    data = batch(policy)
+    for _ in range(200):  # the repro's 160 calls at KL 0 took beta to 0
+        out = loss(data)
+    assert float(loss.beta) == 1.0 and float(out["beta"]) == 1.0
+    for kl, factor in [(0.0, 0.5), (1.0, 2.0), (0.01, 1.0), (0.016, 2.0), (0.006, 0.5)]:
+        before = float(loss.beta)
+        loss.update_adaptive_parameters({"kl": kl})
+        assert float(loss.beta) == before * factor, kl
+
+
+def test_the_rule_adapts_beta_once_an_iteration_from_the_last_epochs_kl(setup_dir, monkeypatch):
+    monkeypatch.syspath_prepend(str(setup_dir))
+    from composite import actor, batch, critic
+
+    from uav_torchrl.agents.update import LossUpdate
+
+    seen = []
+    policy = actor()
+    rule = LossUpdate(KLPENPPOLoss, policy, critic, gamma=0.99, lmbda=0.95, epochs=3,
+                      minibatch_size=4)  # fmt: skip
+    adapt = rule.loss.update_adaptive_parameters
+    monkeypatch.setattr(rule.loss, "update_adaptive_parameters",
+                        lambda last: seen.append(last) or adapt(last))  # fmt: skip
+    metrics = rule(batch(policy))
+    (last,) = seen  # once for 3 epochs of 2 minibatches
+    assert last["kl"] > 0.0 and metrics["loss/beta"] == 1.0
+    assert float(rule.loss.beta) in {0.5, 1.0, 2.0}

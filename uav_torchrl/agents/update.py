@@ -14,7 +14,9 @@ The rule reads what the loss provides, not its name:
 - any other loss is a gradient loss: ``agent.optim.epochs`` passes over the batch (GAE recomputed
   before each, with the critic as it stands), one step of ``agent.optim.optimizer`` per
   minibatch on the sum of its ``loss_*`` terms, the gradient's norm clipped to
-  ``agent.optim.max_grad_norm``.
+  ``agent.optim.max_grad_norm``; a loss with an ``update_adaptive_parameters(last_epoch)``
+  method then gets, once an iteration, the mean of each of its outputs over the last epoch's
+  minibatches (KL-penalty PPO's ``beta`` is adapted there: objectives/compat.py, 5).
 
 The loss's ``loss_*`` terms are logged as ``loss/<name>`` (``loss_objective`` ->
 ``loss/objective``) and every other tensor output as ``loss/<key>`` (its mean when it has more
@@ -47,7 +49,7 @@ from uav_torchrl.errors import (
     check_number,
 )
 from uav_torchrl.objectives import fit_critic
-from uav_torchrl.objectives.compat import for_composite_actions
+from uav_torchrl.objectives.compat import with_workarounds
 
 # agent.value_estimator: TorchRL's estimator, its class, and the agent's values it takes
 ESTIMATORS = {
@@ -90,7 +92,7 @@ class LossUpdate:
         if max_grad_norm is not None:
             check_number("optim.max_grad_norm", max_grad_norm, 0.0, low_open=True, high_open=True)
         self.name = target_name(loss)
-        self.loss = for_composite_actions(self._build(loss, actor, critic))
+        self.loss = with_workarounds(self._build(loss, actor, critic))
         self._make_estimator(value_estimator, critic, gamma=gamma, lmbda=lmbda)
         self.critic = critic
         self.own_actor_step = callable(getattr(self.loss, "update_actor", None))
@@ -164,7 +166,9 @@ class LossUpdate:
                 self.loss.value_estimator(batch)
             flat = batch.reshape(-1)
             size = self.minibatch_size or flat.numel()
-            for idx in torch.randperm(flat.numel(), device=flat.device).split(size):
+            epoch: dict[str, float] = {}
+            steps = torch.randperm(flat.numel(), device=flat.device).split(size)
+            for idx in steps:
                 out = self.loss(flat[idx])
                 total = self._total(out)
                 self.optimizer.zero_grad(set_to_none=True)
@@ -174,8 +178,13 @@ class LossUpdate:
                 self.optimizer.step()
                 for k, v in out.items():
                     if isinstance(v, Tensor):
-                        sums[k] = sums.get(k, 0.0) + float(v.detach().float().mean())
+                        value = float(v.detach().float().mean())
+                        sums[k] = sums.get(k, 0.0) + value
+                        epoch[k] = epoch.get(k, 0.0) + value
                 count += 1
+        adapt = getattr(self.loss, "update_adaptive_parameters", None)
+        if callable(adapt):
+            adapt({k: v / len(steps) for k, v in epoch.items()})
         return {f"loss/{k.removeprefix('loss_')}": v / count for k, v in sums.items()}
 
     def _total(self, out: Mapping[str, Any]) -> Tensor:

@@ -1,11 +1,11 @@
-"""Where TorchRL 0.14.1's losses fail on a composite (hybrid) action, worked around in this one
-place (docs/torchrl_compat.md has the minimal reproductions, the upstream search, and
-``tests/unit/test_compat.py`` fails once a reproduction stops failing, i.e. when a workaround
-here is no longer needed):
+"""Where TorchRL 0.14.1's losses fail on a composite (hybrid) action, and one failure on any
+action (5), worked around in this one place (docs/torchrl_compat.md has the minimal
+reproductions, the upstream search, and ``tests/unit/test_compat.py`` fails once a
+reproduction stops failing, i.e. when a workaround here is no longer needed):
 
 1. ``A2CLoss.in_keys`` puts ``tensor_keys.action`` in a ``set``; with a composite action that is
    a list of leaves (``TypeError: unhashable type: 'list'``, on every call, through
-   ``@dispatch``). :func:`for_composite_actions` gives such a loss ``in_keys`` that list the
+   ``@dispatch``). :func:`with_workarounds` gives such a loss ``in_keys`` that list the
    leaves.
 2. ``A2CLoss.get_entropy_bonus`` samples the whole composite with ``rsample`` when it has no
    closed-form entropy (a ``TanhNormal`` head), which a categorical head cannot
@@ -22,9 +22,19 @@ here is no longer needed):
    ``sample_log_prob`` to the one key, so that the stored log-prob is a tensor, and its forward
    then warns on every call that a composite's log-prob should be a tensordict (an error under
    ``-W error``, as in the tests). The loss gets that key as a list of one.
+5. ``KLPENPPOLoss`` adapts its penalty ``beta`` in every ``forward`` (every minibatch) from that
+   minibatch's KL, without a floor. PPO's first minibatches of each epoch sit at the
+   collection's parameters (KL about 0), so ``beta`` halves on each of them, underflows to
+   exactly 0 in float32 within an iteration or two, and can never grow again (0 * 2 = 0): the
+   penalty is gone and the unclipped surrogate diverges. The loss gets a ``forward`` that leaves
+   ``beta`` as it found it (and reports it as ``beta``) and ``update_adaptive_parameters``, which
+   the update rule calls once an iteration with the mean outputs of its last epoch: Schulman et
+   al.'s (2017, sec. 4) once-a-policy-update rule on the mean KL, as pytorch/rl#1922 advises.
 """
 
 from __future__ import annotations
+
+from collections.abc import Mapping
 
 import torch
 import torch.distributions as D
@@ -32,7 +42,7 @@ from tensordict import NestedKey, TensorDictBase, is_tensor_collection
 from tensordict.nn import CompositeDistribution, set_composite_lp_aggregate
 from torch import Tensor, nn
 from torchrl.modules.distributions.utils import composite_entropy
-from torchrl.objectives import A2CLoss, LossModule, PPOLoss
+from torchrl.objectives import A2CLoss, KLPENPPOLoss, LossModule, PPOLoss
 
 from uav_torchrl.objectives.heads import head_kls
 
@@ -46,11 +56,12 @@ def _composite_kl(p: CompositeDistribution, q: CompositeDistribution) -> Tensor:
     return sum(head_kls(p, q).values())
 
 
-def for_composite_actions(loss: LossModule) -> LossModule:
+def with_workarounds(loss: LossModule) -> LossModule:
     """``loss`` itself with the workarounds (see the module) that apply to it: its class
-    swapped for a subclass with ``in_keys`` that list the action leaves (1) and, for an
-    ``A2CLoss``, a composite's entropy bonus (2); a one-head composite's log-prob key as a list
-    for a ``PPOLoss`` (4). Other losses are returned as they are."""
+    swapped for a subclass with ``in_keys`` that list the action leaves (1), for an
+    ``A2CLoss`` a composite's entropy bonus (2), for a ``KLPENPPOLoss`` its ``beta`` adapted once
+    an iteration (5); a one-head composite's log-prob key as a list for a ``PPOLoss`` (4).
+    Other losses are returned as they are."""
     keys = getattr(loss, "tensor_keys", None)
     if isinstance(loss, PPOLoss) and _composite(loss) and isinstance(keys.sample_log_prob,
                                                                      NestedKey):  # fmt: skip
@@ -67,10 +78,12 @@ def for_composite_actions(loss: LossModule) -> LossModule:
         lists_keys = True
     except AttributeError:  # a loss of one's own need not have in_keys
         lists_keys = False
-    if not lists_keys and not isinstance(loss, A2CLoss):
+    if not lists_keys and not isinstance(loss, A2CLoss | KLPENPPOLoss):
         return loss
     if cls not in _FIXED:
         members = {"get_entropy_bonus": _entropy_bonus} if isinstance(loss, A2CLoss) else {}
+        if isinstance(loss, KLPENPPOLoss):
+            members |= {"forward": _forward_at_beta, "update_adaptive_parameters": _adapt_beta}
         if lists_keys:
             members["in_keys"] = property(_leaves_in_keys(cls.in_keys.fget))
         _FIXED[cls] = type(cls.__name__, (cls,), {"__module__": cls.__module__, **members})
@@ -119,6 +132,27 @@ def _entropy_bonus(self: A2CLoss, dist: D.Distribution) -> Tensor:
     if is_tensor_collection(entropy):
         entropy = _summed(entropy)
     return entropy.unsqueeze(-1)
+
+
+def _forward_at_beta(self: KLPENPPOLoss, tensordict: TensorDictBase) -> TensorDictBase:
+    """The loss's own forward at the current ``beta``, which it then leaves as it was; the
+    ``beta`` used is an output (logged as ``loss/beta``)."""
+    beta = self.beta.detach().clone()
+    out = super(type(self), self).forward(tensordict)
+    self.beta.data.copy_(beta)
+    out.set("beta", beta)
+    return out
+
+
+def _adapt_beta(self: KLPENPPOLoss, last_epoch: Mapping[str, float]) -> None:
+    """Schulman et al.'s rule once an iteration, from ``d``, the mean ``kl`` of the last
+    epoch's minibatches: ``beta *= increment`` if ``d > 1.5 dtarg``, ``beta *= decrement`` if
+    ``d < dtarg / 1.5``."""
+    kl = last_epoch["kl"]
+    if kl > self.dtarg * 1.5:
+        self.beta.data *= self.increment
+    elif kl < self.dtarg / 1.5:
+        self.beta.data *= self.decrement
 
 
 def _summed(entropies: TensorDictBase) -> Tensor:
