@@ -283,3 +283,41 @@ def test_a_bad_loss_target_exits_2_with_one_line(tmp_path):
     line = one_line_error(cli(tmp_path, "train", "agent=dqn", "trainer=smoke",
                               "agent.loss._target_=my_ext.losses.Nope"))  # fmt: skip
     assert line.startswith("error: agent.loss._target_='my_ext.losses.Nope' cannot be imported")
+
+
+@pytest.mark.parametrize("agent", ["dqn", "ddpg"])
+def test_a_compiled_update_computes_the_eager_loss_and_trains(tmp_path, agent):
+    experiment = run(tmp_path, agent, "trainer.compile_update=true", "trainer.total_frames=2000")
+    compiled = experiment.agent
+    assert compiled.__dict__.get("_loss_forward") is not None
+    report = experiment.run()
+    assert report["metrics"]["cost"]["n"] > 0
+    sample = next(compiled.minibatches(1))
+    eager, fast = compiled.loss(sample.clone()), compiled.loss_outputs(sample.clone())
+    for key in [k for k in eager if k.startswith("loss_")]:
+        torch.testing.assert_close(fast[key], eager[key], rtol=1e-4, atol=1e-5)
+
+
+def test_compile_update_on_an_agent_without_one_is_an_error_naming_it(tmp_path):
+    cfg = composed("agent=cadrl", "trainer=smoke", "env.n_sensors=5", "logger=none",
+                   "trainer.compile_update=true")  # fmt: skip
+    with pytest.raises(ConfigError, match=r"^trainer\.compile_update=True.*false for agent=cadrl"):
+        Experiment(cfg, tmp_path / "run", name="cadrl")
+
+
+def test_dqn_trains_on_a_gymnasium_vector_env_whose_final_observations_reach_the_buffer(tmp_path):
+    experiment = gym_run(tmp_path, "dqn", "env.vectorize=sync", "trainer.total_frames=2000")
+    report = experiment.run()
+    assert report["metrics"]["return"]["n"] == 4
+    stored = experiment.agent.buffer[: len(experiment.agent.buffer)]
+    done = stored["next", "done"].squeeze(-1)
+    assert done.any()
+    # an episode's last transition ends in its terminal observation (CartPole: the pole past
+    # 12 degrees or the cart out of bounds), not in the next episode's first
+    last = stored["next", "observation"][done & stored["next", "terminated"].squeeze(-1)]
+    assert ((last[:, 2].abs() > 0.2094) | (last[:, 0].abs() > 2.4)).all()
+
+
+def test_an_unknown_vectorize_names_its_field_and_the_choices(tmp_path):
+    with pytest.raises(ConfigError, match=r"^env\.vectorize='async'.*serial.*sync"):
+        gym_run(tmp_path, "dqn", "env.vectorize=async")

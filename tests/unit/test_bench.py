@@ -156,6 +156,10 @@ def test_the_offpolicy_section_says_whether_ours_is_at_least_sb3(tmp_path):
         "sb3_cpu": [700.0] * 3,
         "ours_cpu_median": 800.0,
         "sb3_cpu_median": 700.0,
+        "before": [500.0] * 3,
+        "before_median": 500.0,
+        "before_cpu": [510.0] * 3,
+        "before_cpu_median": 510.0,
     }
     results = {"load_start": "1.00 1.00 1.00", "load_end": "1.00 1.00 1.00", "frames": 50000,
                "repeats": 3, "cartpole": cartpole,
@@ -165,6 +169,7 @@ def test_the_offpolicy_section_says_whether_ours_is_at_least_sb3(tmp_path):
     assert (
         "Ours / SB3: **1.09x** by the wall clock (met" in text
         and "| `dqn` | 500 | 600 | 10 | 200,000 | 6.7 min | 5.0 min |" in text
+        and "| 500 | 500, 500, 500 | 510 |" in text
     )
     results["cartpole"]["sb3_median"] = 800.0
     assert "(NOT met" in offpolicy.markdown(results, "cmd", "a machine")

@@ -58,6 +58,12 @@ class Agent(nn.Module):
         :attr:`policy` itself (the default: yes)."""
         return True
 
+    def compile_update(self) -> bool:
+        """``trainer.compile_update=true``, once after the agent is built: compiles the agent's
+        gradient update where it has one to compile and returns whether it did (an agent that
+        returns False makes the option an error naming it)."""
+        return False
+
     def update(self, batch: TensorDictBase) -> dict[str, float] | None:
         """Consumes one collected batch ``[num_envs, frames_per_batch / num_envs]``; returns
         the iteration's metrics (``loss/...``, ``train/...``, ``time/...``) when the batch

@@ -245,7 +245,7 @@ class DDPG(OffPolicyAgent):
                               scorer, schedules)  # fmt: skip
 
     def learn(self, sample: TensorDictBase) -> dict[str, Tensor]:
-        out = self.loss(sample)  # the actor's loss holds the critic, the TD target is detached
+        out = self.loss_outputs(sample)  # the actor's loss holds the critic; the target: detached
         self._optimize(out["loss_value"] + out["loss_actor"])
         return {k: out[k].detach() for k in ("loss_value", "loss_actor")}
 

@@ -144,7 +144,7 @@ class DQN(OffPolicyAgent):
         return self.grid.n, ACTION_MASK, masks, decode
 
     def learn(self, sample: TensorDictBase) -> dict[str, Tensor]:
-        loss = self.loss(sample)["loss"]
+        loss = self.loss_outputs(sample)["loss"]
         self._optimize(loss)
         return {"loss_value": loss.detach()}
 

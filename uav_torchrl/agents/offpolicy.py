@@ -185,6 +185,21 @@ class OffPolicyAgent(Agent):
     def policy(self) -> nn.Module:
         return self._policy
 
+    def compile_update(self) -> bool:
+        """``torch.compile`` of the loss's forward (``trainer.compile_update=true``): TorchRL's
+        losses spend most of a small network's update in TensorDict work (the target
+        parameters' ``to_module`` swaps, the Q-network's modules, the TD(0) estimator's
+        ``step_mdp``), which the compiled graph does away with; its backward is compiled with
+        it. The same arithmetic, not the same rounding: docs/benchmarks.md and docs/results.md
+        have its speed and its effect on learning."""
+        self._loss_forward = torch.compile(self.loss.forward)
+        return True
+
+    def loss_outputs(self, sample: TensorDictBase) -> TensorDictBase:
+        """The loss's outputs on ``sample`` (its compiled forward after :meth:`compile_update`)."""
+        forward = self.__dict__.get("_loss_forward")
+        return self.loss(sample) if forward is None else forward(sample)
+
     def _setup_replay(self, *, buffer_size: int, batch_size: int, warmup_frames: int,
                       utd_ratio: float, reward_scale: float, n_steps: int = 1, gamma: float,
                       device: str | torch.device) -> None:  # fmt: skip

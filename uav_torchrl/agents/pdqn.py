@@ -152,7 +152,7 @@ class PDQN(OffPolicyAgent):
         return 2 * (cfg.n_max + 1), 2, [mask], decode
 
     def learn(self, sample: TensorDictBase) -> dict[str, Tensor]:
-        out = self.loss(sample)  # loss_value reads the stored parameters, loss_actor holds Q
+        out = self.loss_outputs(sample)  # loss_value: the stored parameters; loss_actor holds Q
         self._optimize(out["loss_value"] + out["loss_actor"])
         return {k: out[k].detach() for k in ("loss_value", "loss_actor", "q_taken")}
 

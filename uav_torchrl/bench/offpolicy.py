@@ -38,6 +38,8 @@ from uav_torchrl.envs import keys as K
 from uav_torchrl.training.experiment import Experiment
 
 CARTPOLE = "experiment=validate_dqn_cartpole"  # our DQN at the Zoo's settings
+# ... as it ran before issue 29's last changes: TorchRL's SerialEnv of GymEnvs, the eager loss
+BEFORE = ("env.vectorize=serial", "trainer.compile_update=false")
 # rl-zoo3's hyperparams/dqn.yml for CartPole-v1 (what validate_dqn_cartpole.yaml mirrors)
 ZOO = {"learning_rate": 2.3e-3, "batch_size": 64, "buffer_size": 100_000,
        "learning_starts": 1000, "gamma": 0.99, "target_update_interval": 10,
@@ -97,10 +99,15 @@ def _cpu_per_batch(experiment: Experiment) -> list[float]:
     return cpu
 
 
-def ours_cartpole(frames: int, seed: int) -> tuple[float, float]:
+def ours_cartpole(frames: int, seed: int, *overrides: str) -> tuple[float, float]:
     """Frames/s of our DQN's training loop at the Zoo's settings: by the wall clock, by CPU."""
-    rows, cpu = trained(CARTPOLE, f"trainer.total_frames={frames}", f"seed={seed}")
+    rows, cpu = trained(CARTPOLE, f"trainer.total_frames={frames}", f"seed={seed}", *overrides)
     return rows[-1]["frames"] / _loop_seconds(rows), rows[-1]["frames"] / sum(cpu)
+
+
+def ours_before(frames: int, seed: int) -> tuple[float, float]:
+    """:func:`ours_cartpole` with :data:`BEFORE`'s settings."""
+    return ours_cartpole(frames, seed, *BEFORE)
 
 
 def sb3_cartpole(frames: int, seed: int) -> tuple[float, float]:
@@ -141,6 +148,8 @@ def ours_parts(repeats: int, batches: int = 8) -> tuple[dict[str, float], Any]:
     torch.manual_seed(0)
     env = instantiate(cfg.env, batch_size=[t.num_envs], seed=0, device="cpu")
     agent = make_agent(cfg.agent, env=env, device="cpu")
+    if t.compile_update:
+        agent.compile_update()
     collector = Collector(env, agent.policy, track_traj_ids=False,
                           frames_per_batch=t.frames_per_batch, total_frames=-1,
                           auto_register_policy_transforms=False)  # fmt: skip
@@ -156,7 +165,7 @@ def ours_parts(repeats: int, batches: int = 8) -> tuple[dict[str, float], Any]:
     optimizers = list(agent.optimizers().values())
 
     def forward():
-        return agent.loss(sample)["loss"]
+        return agent.loss_outputs(sample)["loss"]
 
     def backward():
         for opt in optimizers:
@@ -252,12 +261,12 @@ def floor_parts(agent: Any, repeats: int) -> dict[str, float]:
     return out
 
 
-def uav_rates(agent: str, frames: int) -> dict[str, float]:
+def uav_rates(agent: str, frames: int, *overrides: str) -> dict[str, float]:
     """``agent``'s training loop on the UAV task at its defaults for ``frames`` frames: frames/s
     after the warm-up (the median over batches), the warm-up's seconds (collection only, the
     compiled policy's compilation included) and the 200k frames' loop time they make."""
     cfg = _config(f"agent={agent}")
-    rows, cpu = trained(f"agent={agent}", f"trainer.total_frames={frames}")
+    rows, cpu = trained(f"agent={agent}", f"trainer.total_frames={frames}", *overrides)
     warmup = cfg.agent.replay.warmup_frames
     after = [i for i, r in enumerate(rows) if r["frames"] > warmup]
     per_batch = cfg.trainer.frames_per_batch
@@ -282,10 +291,10 @@ def run(frames: int = 50_176, repeats: int = 3, uav_frames: int = 20_000,
     alternated, with their medians), ``parts`` and ``floor`` (ms), ``uav`` (per agent)."""
     torch.set_num_threads(1)
     out: dict[str, Any] = {"load_start": load(), "frames": frames, "repeats": repeats}
-    runs: dict[str, list[tuple[float, float]]] = {"ours": [], "sb3": []}
+    runs: dict[str, list[tuple[float, float]]] = {"ours": [], "before": [], "sb3": []}
+    order = [("ours", ours_cartpole), ("before", ours_before), ("sb3", sb3_cartpole)]
     for r in range(repeats):  # alternated, each going first in turn
-        order = [("ours", ours_cartpole), ("sb3", sb3_cartpole)]
-        for name, fn in order if r % 2 == 0 else order[::-1]:
+        for name, fn in order[r % 3 :] + order[: r % 3]:
             runs[name].append(fn(frames, r))
     out["cartpole"] = {}
     for name, values in runs.items():
@@ -296,6 +305,12 @@ def run(frames: int = 50_176, repeats: int = 3, uav_frames: int = 20_000,
     out["parts"], agent = ours_parts(part_repeats)
     out["floor"] = floor_parts(agent, part_repeats)
     out["uav"] = {a: uav_rates(a, uav_frames) for a in agents}
+    out["uav"]["dqn, trainer.compile_update=true"] = uav_rates(
+        "dqn", uav_frames, "trainer.compile_update=true"
+    )
+    torch.set_num_threads(2)  # the machine's cores: a run alone here
+    out["uav"]["dqn, 2 torch threads"] = uav_rates("dqn", uav_frames)
+    torch.set_num_threads(1)
     out["uav_frames"] = uav_frames
     out["load_end"] = load()
     return out
@@ -322,8 +337,12 @@ def markdown(results: dict, command: str, machine: str) -> str:
         "the training loop (collection and updates), by the wall clock and by CPU time:", "",
         "| | frames/s (median) | runs | frames/s of CPU time (median) | runs |",
         "|---|---:|---|---:|---|",
-        f"| ours (`python -m uav_torchrl.train {CARTPOLE}`) | {c['ours_median']:,.0f} | "
+        f"| ours (`python -m uav_torchrl.train {CARTPOLE}`: a gymnasium vector env, the "
+        f"compiled loss) | {c['ours_median']:,.0f} | "
         f"{runs(c['ours'])} | {c['ours_cpu_median']:,.0f} | {runs(c['ours_cpu'])} |",
+        f"| ours before (`{' '.join(BEFORE)}`: TorchRL's `SerialEnv`, the eager loss) | "
+        f"{c['before_median']:,.0f} | {runs(c['before'])} | {c['before_cpu_median']:,.0f} | "
+        f"{runs(c['before_cpu'])} |",
         f"| Stable-Baselines3 `DQN` | {c['sb3_median']:,.0f} | {runs(c['sb3'])} | "
         f"{c['sb3_cpu_median']:,.0f} | {runs(c['sb3_cpu'])} |",
         "", f"Ours / SB3: **{ratio:.2f}x** by the wall clock ({'met' if ratio >= 1 else 'NOT met'}"

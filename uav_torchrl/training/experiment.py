@@ -152,6 +152,10 @@ class Experiment:
                               whole(t.total_frames, batches * t.frames_per_batch),
                               f"is not whole iterations of this agent ({batches} batches of "
                               f"trainer.frames_per_batch={t.frames_per_batch})")  # fmt: skip
+        if t.get("compile_update", False) and not self.agent.compile_update():
+            raise ConfigError("trainer.compile_update", True, "false for agent="
+                              f"{self.name}: it has no compiled update (the off-policy "
+                              "agents dqn, ddpg, pdqn, mpdqn have)")  # fmt: skip
         self.agent.setup_evaluation(self.eval_env)
         if checkpoint is not None:
             self._restore_progress(checkpoint)
@@ -190,7 +194,7 @@ class Experiment:
             raise ConfigError("trainer.total_frames", t.total_frames,
                               whole(t.total_frames, t.frames_per_batch), "is not whole batches "
                               f"of trainer.frames_per_batch={t.frames_per_batch}")  # fmt: skip
-        for name in ("stagger", "compile_policy", "progress", "eval_at_start"):
+        for name in ("stagger", "compile_policy", "compile_update", "progress", "eval_at_start"):
             check_bool(f"trainer.{name}", t.get(name, False))
         for i, kept in enumerate(t.get("keep_checkpoints") or []):
             check_number(f"trainer.keep_checkpoints[{i}]", kept, 1, integer=True)

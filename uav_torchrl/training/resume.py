@@ -34,6 +34,7 @@ RESUMABLE = (
     "trainer.eval_episodes",
     "env.kernel",  # the same slot (floats may round differently)
     "trainer.compile_policy",  # the same policy (compiled sampling draws other random numbers)
+    "trainer.compile_update",  # the same update (compiled, other rounding)
     "agent.loss.fvp",  # the same Fisher-vector products
 )
 # The values of config keys added after a checkpoint was written, for resuming it.
@@ -41,6 +42,7 @@ ABSENT = {
     "env.kernel": "torch",
     "trainer.keep_checkpoints": [],
     "trainer.stagger": False,
+    "trainer.compile_update": False,
     "trainer.collector": "single",
     "trainer.workers": 2,
     "agent.actor.schedule_head": "linear",

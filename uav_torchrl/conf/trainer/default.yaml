@@ -5,6 +5,7 @@ frames_per_batch: 2000       # one on-policy batch (paper D = 2048; 2000 = 20 wh
 num_envs: 40                 # envs collecting in parallel: a batch is half an episode of each
 stagger: true                # spreads episodes over the horizon when a batch holds part of each
 compile_policy: true         # torch.compile the collector's policy (about 15 s once; 2.4x faster steps)
+compile_update: false        # torch.compile the off-policy agents' loss (dqn, ddpg, pdqn, mpdqn): a few seconds once, then a faster update; docs/benchmarks.md
 collector: single            # single (one process) | multi_sync (TorchRL's MultiSyncCollector: trainer.workers processes step the envs) | ray (TorchRL's RayCollector: trainer.workers Ray actors; pip install '.[ray]')
 workers: 2                   # processes (Ray actors) of a multi-process collector (a divisor of num_envs)
 ray:                         # trainer.collector=ray only

@@ -5,6 +5,7 @@ frames_per_batch: 2000
 num_envs: 100                # envs collecting in parallel: a batch is 20 slots of each (5x fewer steps than 20 envs)
 stagger: true                # spreads episodes over the horizon when a batch holds part of each
 compile_policy: true         # torch.compile the collector's policy (about 15 s once; 2.4x faster steps)
+compile_update: false        # torch.compile the off-policy agents' loss (dqn, ddpg, pdqn, mpdqn): a few seconds once, then a faster update; docs/benchmarks.md
 collector: single            # single (one process) | multi_sync (TorchRL's MultiSyncCollector: trainer.workers processes step the envs) | ray (TorchRL's RayCollector: trainer.workers Ray actors; pip install '.[ray]')
 workers: 2                   # processes (Ray actors) of a multi-process collector (a divisor of num_envs)
 ray:                         # trainer.collector=ray only

@@ -5,6 +5,7 @@ frames_per_batch: 1000
 num_envs: 10
 stagger: false
 compile_policy: false
+compile_update: false        # torch.compile the off-policy agents' loss (dqn, ddpg, pdqn, mpdqn): a few seconds once, then a faster update; docs/benchmarks.md
 collector: single            # single (one process) | multi_sync (TorchRL's MultiSyncCollector: trainer.workers processes step the envs) | ray (TorchRL's RayCollector: trainer.workers Ray actors; pip install '.[ray]')
 workers: 2                   # processes (Ray actors) of a multi-process collector (a divisor of num_envs)
 ray:                         # trainer.collector=ray only
