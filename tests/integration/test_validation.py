@@ -11,10 +11,11 @@ from uav_torchrl.training.experiment import Experiment
 
 FAST = ["logger=none", "trainer.eval_episodes=10", "trainer.checkpoint_interval=1000"]
 # (agent, study, budget overrides, a random policy's mean return there, the bar the test sets;
-# seed 0 here: DQN 95.4, CADRL 0.27 (its deterministic policy hops the first enemy and falls
+# seed 0 here: DQN 103.7 (95.4 at 6144 frames before its vector env and compiled loss, 45.4
+# after), CADRL 0.27 (its deterministic policy hops the first enemy and falls
 # into the first gap); the studies' curves are in docs/benchmarks.md)
 CASES = [
-    ("dqn", "validate_dqn_cartpole", ["trainer.total_frames=6144", "trainer.eval_interval=24"],
+    ("dqn", "validate_dqn_cartpole", ["trainer.total_frames=8192", "trainer.eval_interval=32"],
      18.0, 50.0),
     ("ddpg", "validate_ddpg_pendulum", ["trainer.total_frames=5000", "trainer.eval_interval=25",
                                         "agent.replay.warmup_frames=1000",

@@ -132,7 +132,9 @@ def test_the_offpolicy_floor_is_the_same_dqn_loss_and_its_parts_are_timed():
     torch.testing.assert_close(floor.forward(rows), ours)
     timed = offpolicy.floor_parts(agent, repeats=1)
     assert set(parts) == set(timed) == set(offpolicy.PARTS)
-    assert all(value >= 0 for value in [*parts.values(), *timed.values()])
+    # backward is (forward and backward) less forward: under load, either can be the slower
+    assert all(value >= 0 for key, value in [*parts.items(), *timed.items()] if key != "backward")
+    assert parts["forward"] + parts["backward"] > 0 and timed["forward"] + timed["backward"] > 0
 
 
 def test_the_offpolicy_section_says_whether_ours_is_at_least_sb3(tmp_path):

@@ -19,6 +19,7 @@ replaces.
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable, Iterator
 from functools import partial
 from typing import Any
@@ -192,6 +193,10 @@ class OffPolicyAgent(Agent):
         ``step_mdp``), which the compiled graph does away with; its backward is compiled with
         it. The same arithmetic, not the same rounding: docs/benchmarks.md and docs/results.md
         have its speed and its effect on learning."""
+        # tensordict 0.14.3 reads a torch._dynamo option torch 2.13 deprecates, once a trace
+        warnings.filterwarnings(
+            "ignore", "torch._dynamo.config.inline_inbuilt_nn_modules", FutureWarning
+        )
         self._loss_forward = torch.compile(self.loss.forward)
         return True
 

@@ -62,6 +62,7 @@ def trained(*overrides: str) -> tuple[list[dict[str, Any]], list[float]]:
     """The metric rows of a training run of ``overrides`` (no logger, no evaluation or checkpoint
     before the end; in a temporary dir) and the CPU seconds of each batch (its collection and
     the agent's update)."""
+    torch._dynamo.reset()  # each run compiles afresh, not against the earlier runs' recompile limit
     cfg = _config(*overrides, "logger=none", "trainer.eval_interval=1000000",
                   "trainer.checkpoint_interval=1000000", "trainer.progress=false",
                   "compare_baselines=false")  # fmt: skip
@@ -148,6 +149,7 @@ def ours_parts(repeats: int, batches: int = 8) -> tuple[dict[str, float], Any]:
     torch.manual_seed(0)
     env = instantiate(cfg.env, batch_size=[t.num_envs], seed=0, device="cpu")
     agent = make_agent(cfg.agent, env=env, device="cpu")
+    torch._dynamo.reset()
     if t.compile_update:
         agent.compile_update()
     collector = Collector(env, agent.policy, track_traj_ids=False,
@@ -305,9 +307,6 @@ def run(frames: int = 50_176, repeats: int = 3, uav_frames: int = 20_000,
     out["parts"], agent = ours_parts(part_repeats)
     out["floor"] = floor_parts(agent, part_repeats)
     out["uav"] = {a: uav_rates(a, uav_frames) for a in agents}
-    out["uav"]["dqn, trainer.compile_update=true"] = uav_rates(
-        "dqn", uav_frames, "trainer.compile_update=true"
-    )
     torch.set_num_threads(2)  # the machine's cores: a run alone here
     out["uav"]["dqn, 2 torch threads"] = uav_rates("dqn", uav_frames)
     torch.set_num_threads(1)

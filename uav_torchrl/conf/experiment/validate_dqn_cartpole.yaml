@@ -7,6 +7,7 @@ defaults:
   - override /agent/target: hard
 env:
   id: CartPole-v1
+  vectorize: sync              # gymnasium's SyncVectorEnv in one GymWrapper (docs/benchmarks.md, "Off-policy training speed")
 agent:
   q_cells: [256, 256]          # the Zoo's net_arch
   gamma: 0.99
@@ -34,6 +35,7 @@ trainer:
   num_envs: 4                  # the Zoo: 1
   stagger: false
   compile_policy: false
+  compile_update: true         # torch.compile DQNLoss: 1.1 against 1.9 ms an update (its effect on learning: docs/results.md, section 13)
   eval_interval: 20            # iterations (5120 frames) between evaluations
   eval_episodes: 10
   checkpoint_interval: 20
