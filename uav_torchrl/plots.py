@@ -1,5 +1,7 @@
-"""Figures from run dirs: ``python -m uav_torchrl.plots learning-curve RUN_DIR --out FILE.png``
-and ``python -m uav_torchrl.plots curves --run LABEL=DIR ... --out FILE.png [--x minutes]``.
+"""Figures from run dirs: ``python -m uav_torchrl.plots learning-curve RUN_DIR --out FILE.png``,
+``python -m uav_torchrl.plots curves --run LABEL=DIR ... --out FILE.png [--x minutes]`` and
+``python -m uav_torchrl.plots meta-budget --point LABEL@BUDGET=META_TEST_JSON ... --out FILE.png``
+(the meta-test against the meta-training budget: :mod:`uav_torchrl.meta.budget`).
 
 The learning curve shows the evaluated metric (default ``eval/cost``) and the training-episode
 metric against collected frames, with the baselines of ``RUN_DIR/baselines.json`` (written by
@@ -208,9 +210,18 @@ def main(argv: list[str] | None = None) -> None:
     cv.add_argument("--ylim", type=float, nargs=2, metavar=("LOW", "HIGH"),
                     help="the y axis' range (e.g. to show the last percent)")  # fmt: skip
     cv.add_argument("--title")
+    mb = sub.add_parser("meta-budget", help="the meta-test's costs against the training budget")
+    mb.add_argument("--point", action="append", required=True, metavar="LABEL@BUDGET=JSON",
+                    help="one training seed's meta_test.json (repeat per seed)")  # fmt: skip
+    mb.add_argument("--out", type=Path, required=True, help="the PNG (its table: the .md)")
+    mb.add_argument("--x-label", default="meta-training budget (meta-iterations)")
+    mb.add_argument("--linear-x", action="store_true", help="a linear x axis (default: log)")
     args = parser.parse_args(argv)
     if args.what == "curves":
         _curves_main(parser, args)
+        return
+    if args.what == "meta-budget":
+        _meta_budget_main(parser, args)
         return
     bad = [item for item in args.baseline if "=" not in item]
     if bad:
@@ -236,6 +247,20 @@ def _curves_main(parser: argparse.ArgumentParser, args: argparse.Namespace) -> N
                      ylim=args.ylim))  # fmt: skip
     except ValueError as err:
         parser.error(str(err))
+
+
+def _meta_budget_main(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    from uav_torchrl.meta import budget
+
+    try:  # a ConfigError (reports of other tasks or episodes) is a ValueError too
+        curves, heuristics = budget.gather(budget.parse_points(args.point))
+    except ValueError as err:
+        parser.error(str(err))
+    text = budget.table(curves, heuristics)
+    table = args.out.with_suffix(".md")
+    print(budget.figure(curves, heuristics, args.out, args.x_label, not args.linear_x))
+    table.write_text(text + "\n")
+    print(f"{text}\nwrote {table}")
 
 
 if __name__ == "__main__":
