@@ -125,3 +125,23 @@ def test_the_baselines_add_the_planner_on_the_same_episodes():
         30,
     )
     torch.testing.assert_close(again["cost"], played["planner"]["cost"])
+
+
+def test_an_evaluation_plays_a_probabilistic_actor_without_its_log_prob_and_restores_it():
+    from hydra import compose, initialize_config_dir
+
+    from tests.conftest import CONF_DIR
+    from uav_torchrl.components import make_agent
+
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        cfg = compose("config", overrides=["agent=cadrl", "env.n_sensors=5"])
+    env = make_env(4, n_sensors=5)
+    policy = make_agent(cfg.agent, env=env, device="cpu").policy
+    seen = []
+    policy.register_forward_hook(lambda _, __, out: seen.append(set(out.keys(True, True))))
+    torch.manual_seed(0)
+    evaluate_episodes(env, policy, 4, 100)
+    assert seen and not any(any("log_prob" in str(k) for k in keys) for keys in seen)
+    torch.manual_seed(0)
+    td = policy(env.reset())  # as collection calls it: the log-probability the losses read
+    assert any("log_prob" in str(k) for k in td.keys(True, True))

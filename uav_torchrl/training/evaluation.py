@@ -6,12 +6,13 @@ Metric names are a contract: ``cost``, ``avg_aoi``, ``avg_energy``, ``restoring_
 
 from __future__ import annotations
 
+import contextlib
 import math
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 
 import torch
 from tensordict import TensorDictBase
-from tensordict.nn import TensorDictModuleBase
+from tensordict.nn import ProbabilisticTensorDictModule, TensorDictModuleBase
 from torchrl.envs import EnvBase, ExplorationType, set_exploration_type
 
 from uav_torchrl.envs import keys as K
@@ -66,6 +67,22 @@ def summarize(values: dict[str, torch.Tensor]) -> dict[str, dict[str, float]]:
 
 
 @torch.no_grad()
+@contextlib.contextmanager
+def without_log_prob(policy: torch.nn.Module) -> Iterator[None]:
+    """The policy's probabilistic modules (a ``ProbabilisticActor``'s) do not write the action's
+    log-probability meanwhile: the on-policy losses read it, an evaluation does not (a fifth
+    of a CADRL evaluation's time; the same actions)."""
+    modules = [m for m in policy.modules()
+               if isinstance(m, ProbabilisticTensorDictModule) and m.return_log_prob]  # fmt: skip
+    for m in modules:
+        m.return_log_prob = False
+    try:
+        yield
+    finally:
+        for m in modules:
+            m.return_log_prob = True
+
+
 def evaluate_episodes(
     env: EnvBase,
     policy: TensorDictModuleBase,
@@ -89,7 +106,7 @@ def evaluate_episodes(
     batches: dict[str, list[torch.Tensor]] = {}
     done = 0
     exploration = ExplorationType.DETERMINISTIC if deterministic else ExplorationType.RANDOM
-    with set_exploration_type(exploration):
+    with set_exploration_type(exploration), without_log_prob(policy):
         while done < episodes:
             rollout = env.rollout(max_steps, policy, break_when_any_done=False)
             for name, value in rollout_metrics(rollout).items():
