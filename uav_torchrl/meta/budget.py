@@ -88,15 +88,17 @@ def figure(curves: dict, heuristics: dict[str, float], out: Path, x_label: str,
     """Two panels against the budget: the cost at ``k = 0`` (solid) and the last ``k``
     (dashed) per label with the heuristics as horizontal lines, and the adaptation gain."""
     fig, (cost_ax, gain_ax) = plt.subplots(1, 2, figsize=(11, 4))
+    ticks = sorted({b for budgets in curves.values() for b in budgets})
     for i, (label, budgets) in enumerate(curves.items()):
-        xs = list(budgets)
+        shift = 1 + 0.025 * (i - (len(curves) - 1) / 2)  # the labels side by side at a budget
+        xs = [b * shift if log_x else b + shift - 1 for b in budgets]
         for name, style in (("k = 0", "-"), ("last k", "--")):
-            ys = [budgets[b][name]["mean"] for b in xs]
-            err = [budgets[b][name]["ci95"] for b in xs]
+            ys = [p[name]["mean"] for p in budgets.values()]
+            err = [p[name]["ci95"] for p in budgets.values()]
             cost_ax.errorbar(xs, ys, yerr=err, fmt=style + "o", color=f"C{i}", capsize=3,
                              label=f"{label}, {name}")  # fmt: skip
-        gain_ax.errorbar(xs, [budgets[b]["gain"]["mean"] for b in xs],
-                         yerr=[budgets[b]["gain"]["ci95"] for b in xs], fmt="-o",
+        gain_ax.errorbar(xs, [p["gain"]["mean"] for p in budgets.values()],
+                         yerr=[p["gain"]["ci95"] for p in budgets.values()], fmt="-o",
                          color=f"C{i}", capsize=3, label=label)  # fmt: skip
     for j, (h, cost) in enumerate(heuristics.items()):
         if h in ("greedy_tuned", "greedy_gain", "planner"):
@@ -108,6 +110,8 @@ def figure(curves: dict, heuristics: dict[str, float], out: Path, x_label: str,
         ax.set_ylabel(y)
         if log_x:
             ax.set_xscale("log")
+        ax.set_xticks(ticks, [f"{b:g}" for b in ticks])
+        ax.minorticks_off()
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
     fig.tight_layout()
