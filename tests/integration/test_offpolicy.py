@@ -294,7 +294,7 @@ def test_a_compiled_update_computes_the_eager_loss_and_trains(tmp_path, agent):
     assert report["metrics"]["cost"]["n"] > 0
     sample = next(compiled.minibatches(1))
     eager, fast = compiled.loss(sample.clone()), compiled.loss_outputs(sample.clone())
-    for key in [k for k in eager if k.startswith("loss_")]:
+    for key in [k for k in eager.keys() if k.startswith("loss_")]:  # noqa: SIM118 (a TensorDict iterates its rows)
         torch.testing.assert_close(fast[key], eager[key], rtol=1e-4, atol=1e-5)
 
 
