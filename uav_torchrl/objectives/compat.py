@@ -25,7 +25,7 @@ reproduction stops failing, i.e. when a workaround here is no longer needed):
 5. ``KLPENPPOLoss`` adapts its penalty ``beta`` in every ``forward`` (every minibatch) from that
    minibatch's KL, without a floor. PPO's first minibatches of each epoch sit at the
    collection's parameters (KL about 0), so ``beta`` halves on each of them, underflows to
-   exactly 0 in float32 within an iteration or two, and can never grow again (0 * 2 = 0): the
+   exactly 0 in float32 within a few iterations, and can never grow again (0 * 2 = 0): the
    penalty is gone and the unclipped surrogate diverges. The loss gets a ``forward`` that leaves
    ``beta`` as it found it (and reports it as ``beta``) and ``update_adaptive_parameters``, which
    the update rule calls once an iteration with the mean outputs of its last epoch: Schulman et

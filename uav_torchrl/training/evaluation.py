@@ -66,7 +66,6 @@ def summarize(values: dict[str, torch.Tensor]) -> dict[str, dict[str, float]]:
     return out
 
 
-@torch.no_grad()
 @contextlib.contextmanager
 def without_log_prob(policy: torch.nn.Module) -> Iterator[None]:
     """The policy's probabilistic modules (a ``ProbabilisticActor``'s) do not write the action's
@@ -83,6 +82,7 @@ def without_log_prob(policy: torch.nn.Module) -> Iterator[None]:
             m.return_log_prob = True
 
 
+@torch.no_grad()
 def evaluate_episodes(
     env: EnvBase,
     policy: TensorDictModuleBase,
