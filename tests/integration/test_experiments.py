@@ -9,7 +9,9 @@ import subprocess
 import sys
 
 import pytest
+from omegaconf import OmegaConf
 
+from uav_torchrl.errors import ConfigError
 from uav_torchrl.experiments import common, task_change
 from uav_torchrl.experiments.common import mean_ci
 from uav_torchrl.report import main as report
@@ -133,3 +135,45 @@ def test_a_corrupt_job_result_is_named_by_the_report(tmp_path, capsys):
         report([str(tmp_path)])
     err = capsys.readouterr().err
     assert f"{job / 'task_change.json'} is not a task-change result" in err
+
+
+def test_a_job_starts_from_a_pretrained_checkpoint_instead_of_its_own_pretraining(tmp_path):
+    # the TL source trained elsewhere (another study's job dir: "=" and "," in its name)
+    source = common.train(["trainer=smoke", "logger=none", "seed=0", *TINY],
+                          tmp_path / "other" / "0_agent=cadrl,seed=0", "cadrl")  # fmt: skip
+    pattern = "other/*_agent=cadrl,seed={seed}/checkpoints/last.pt"  # relative to the launch dir
+    done = study(tmp_path, "seed=0", "task_change.method=tlcadrl",
+                 f"task_change.pretrained.tlcadrl='{pattern}'")  # fmt: skip
+    assert done.returncode == 0, done.stderr[-3000:]
+    (job,) = task_change.jobs(tmp_path / "outputs" / "experiments" / "fig7_task_change" / "smoke")
+    result = json.loads((job / "task_change.json").read_text())
+    check_curves(result, 30)
+    frames = json.loads((source / "eval.json").read_text())["frames"]
+    assert result["budget"] == f"{frames / 1e6:g}M frames on the 20-SN task"
+    assert not (job / "pretrain").exists()  # nothing pretrained in the job itself
+
+
+def test_a_pretrained_checkpoint_that_matches_none_or_a_wrong_method_names_the_field(tmp_path):
+    with pytest.raises(ConfigError, match=r"task_change\.pretrained\.mlcadrl=.*"
+                       r"matches 0 files for seed 3"):  # fmt: skip
+        task_change.pretrained_checkpoint("mlcadrl", str(tmp_path / "s{seed}" / "*.pt"), 3)
+    for i in (1, 2):
+        (tmp_path / f"{i}_seed=3").mkdir()
+        (tmp_path / f"{i}_seed=3" / "last.pt").write_bytes(b"")
+    with pytest.raises(ConfigError, match="matches 2 files for seed 3"):
+        task_change.pretrained_checkpoint("mlcadrl", str(tmp_path / "*_seed={seed}/last.pt"), 3)
+    found = task_change.pretrained_checkpoint("mlcadrl", str(tmp_path / "1_seed={seed}/*.pt"), 3)
+    assert found == tmp_path / "1_seed=3" / "last.pt"
+    env = {k: v for k, v in os.environ.items() if k != "HYDRA_FULL_ERROR"}
+    done = subprocess.run([sys.executable, "-m", "uav_torchrl.train", "experiment=fig7_task_change",
+                           "task_change.pretrained.cadrl=x.pt", "budget=smoke",
+                           f"hydra.run.dir={tmp_path / 'run'}"],
+                          capture_output=True, text=True, env=env, timeout=300)  # fmt: skip
+    assert done.returncode == 2, done.stderr[-2000:]
+    first = done.stderr.strip().splitlines()[0]
+    assert "task_change.pretrained.cadrl is not a config key" in first, first  # from scratch
+    options = {"method": "cadrl", "adapt_steps": 2, "episodes": 30, "meta_iterations": 2,
+               "source_frames": 4000, "tasks": [[], []],
+               "pretrained": {"cadrl": "x.pt"}}  # fmt: skip
+    with pytest.raises(ConfigError, match=r"task_change\.pretrained='cadrl'"):  # the API's check
+        task_change.options(OmegaConf.create({"task_change": options}))

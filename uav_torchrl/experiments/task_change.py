@@ -16,7 +16,9 @@ A job of the study is one method (``task_change.method``) and one seed:
 - ``cadrl_dr``: domain-randomised CADRL (``agent=cadrl_dr``, as many frames as the
   meta-training), fine-tuned on each task from its pretrained policy.
 
-A job pretrains what its method starts from (in ``<job>/pretrain/``), then fine-tunes with
+A job pretrains what its method starts from (in ``<job>/pretrain/``), or starts from a checkpoint
+of another study (``task_change.pretrained``: Fig. 7 from ``meta_budget``'s 1000-iteration
+checkpoints, ``experiment=fig7_budget``), then fine-tunes with
 CADRL's TRPO in batches of 10 whole episodes, evaluated (deterministic, 20 episodes of seed + 1,
 the same for every method) before training and after every batch (``<job>/phase<k>/``). It writes
 ``<job>/task_change.json``: its two curves, its pretraining budget and the AoI heuristics',
@@ -29,13 +31,14 @@ jobs together: ``task_change.json`` (every curve), ``task_change.md`` (the cost 
 
 from __future__ import annotations
 
+import glob
 import json
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 from hydra.core.hydra_config import HydraConfig
-from hydra.utils import instantiate
+from hydra.utils import instantiate, to_absolute_path
 from omegaconf import DictConfig, OmegaConf
 
 from uav_torchrl.envs import default_task
@@ -51,10 +54,11 @@ from uav_torchrl.experiments.common import (
 )
 from uav_torchrl.meta.adaptation import adaptation_curve
 from uav_torchrl.plots import plt, save_figure
-from uav_torchrl.training.checkpoint import rng_state, save_checkpoint
+from uav_torchrl.training.checkpoint import load_checkpoint, rng_state, save_checkpoint
 from uav_torchrl.training.logging import write_whole
 
 METHODS = ("mlcadrl", "tlcadrl", "cadrl", "cadrl_dr")
+PRETRAINED = ("mlcadrl", "tlcadrl", "cadrl_dr")  # the methods that start from a pretraining
 QUIET = ["logger=none", "compare_baselines=false", "trainer.progress=false"]
 MARKS = (0, 10, 50, 200)  # episodes after the switch in the table (and the last one)
 RESULT = "task_change.json"  # a job's result, in its dir
@@ -76,7 +80,50 @@ def options(cfg: DictConfig) -> dict[str, Any]:
     if len(t["tasks"]) != 2:
         raise ConfigError("task_change.tasks", t["tasks"], "two lists of env overrides (the "
                           "task before the switch and the one after)")  # fmt: skip
+    pretrained = t.get("pretrained") or {}
+    if not isinstance(pretrained, Mapping):
+        raise ConfigError("task_change.pretrained", pretrained, "a mapping of method to "
+                          "checkpoint path (null: the method pretrains)")  # fmt: skip
+    pretrained = {k: v for k, v in pretrained.items() if v is not None}
+    for method, pattern in pretrained.items():
+        check_choice("task_change.pretrained", method, PRETRAINED)
+        if not isinstance(pattern, str) or not pattern:
+            raise ConfigError(f"task_change.pretrained.{method}", pattern, "a checkpoint path "
+                              "(a glob; {seed} is the job's seed)")  # fmt: skip
+    t["pretrained"] = pretrained
     return t
+
+
+def pretrained_checkpoint(method: str, pattern: str, seed: int) -> Path:
+    """The one checkpoint that ``task_change.pretrained.<method>`` names for ``seed``: the
+    pattern with ``{seed}`` filled in, a glob relative to where the study was launched."""
+    field = f"task_change.pretrained.{method}"
+    try:
+        path = pattern.format(seed=seed)
+    except (KeyError, IndexError, ValueError) as err:
+        raise ConfigError(
+            field, pattern, "a path whose only placeholder is {seed}", "has another placeholder"
+        ) from err
+    if not Path(path).is_absolute():  # relative to the dir the study was launched from
+        path = str(Path(glob.escape(to_absolute_path("."))) / path)
+    found = sorted(glob.glob(path))
+    if len(found) != 1:
+        raise ConfigError(field, pattern, "a path or glob that matches one checkpoint ({seed}: "
+                          "the job's seed)", f"matches {len(found)} files for seed {seed} "
+                          f"({path})")  # fmt: skip
+    return Path(found[0])
+
+
+def pretrained_budget(method: str, checkpoint: Path) -> str:
+    """The pretraining budget in words of a ``task_change.pretrained`` checkpoint (as
+    :func:`pretrain` words its own)."""
+    payload = load_checkpoint(checkpoint)
+    frames, iteration = int(payload["frames"]), int(payload["iteration"])
+    if method == "mlcadrl":
+        return f"{frames / 1e6:g}M frames meta-training ({iteration} meta-iterations)"
+    if method == "cadrl_dr":
+        return f"{frames / 1e6:g}M frames across tasks"
+    return f"{frames / 1e6:g}M frames on the 20-SN task"
 
 
 def finetune_overrides(seed: int, episodes: int) -> list[str]:
@@ -90,12 +137,17 @@ def finetune_overrides(seed: int, episodes: int) -> list[str]:
 
 
 def pretrain(method: str, seed: int, base: Path, meta_iterations: int, source_frames: int,
-             extra: Sequence[str]) -> tuple[Path | None, str]:  # fmt: skip
+             extra: Sequence[str],
+             pretrained: Mapping[str, str] | None = None) -> tuple[Path | None, str]:  # fmt: skip
     """What ``method`` starts from (the meta-policy, the domain-randomised policy of as many
-    frames, the TL source; CADRL: nothing) and its budget in words."""
-    frames = meta_frames(meta_iterations, extra)
+    frames, the TL source; CADRL: nothing) and its budget in words; a method in
+    ``pretrained`` starts from that checkpoint instead of training one."""
     if method == "cadrl":
         return None, "none"
+    if pretrained and method in pretrained:
+        checkpoint = pretrained_checkpoint(method, pretrained[method], seed)
+        return checkpoint, pretrained_budget(method, checkpoint)
+    frames = meta_frames(meta_iterations, extra)
     if method == "tlcadrl":
         o, budget = (
             ["agent=cadrl", f"trainer.total_frames={source_frames}"],
@@ -177,7 +229,7 @@ def run_job(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
         return json.loads(path.read_text())
     method, episodes, extra = t["method"], t["episodes"], list(t["overrides"])
     source, budget = pretrain(method, seed, run_dir / "pretrain", t["meta_iterations"],
-                              t["source_frames"], extra)  # fmt: skip
+                              t["source_frames"], extra, t["pretrained"])  # fmt: skip
     curves, carried = [], source
     for phase, task in enumerate(t["tasks"]):
         base = run_dir / f"phase{phase}"

@@ -15,6 +15,10 @@ task_change:
     - [env.n_sensors=12, env.max_sensors=20, env.task_seed=102]
   adapt_steps: 2               # MLCADRL's inner steps on a new task (K = 5 trajectories each)
   overrides: []                # config overrides for every run of a job (pretraining and fine-tuning)
+  pretrained:                  # a checkpoint a method starts from instead of its own pretraining (null: pretrain): a path or glob relative to the launch dir, {seed} the job's seed (experiment=fig7_budget)
+    mlcadrl: null
+    tlcadrl: null
+    cadrl_dr: null
   budgets:                     # per budget (trainer preset): episodes per task, MLCADRL's meta-iterations (DR-CADRL: as many frames), TLCADRL's source frames
     smoke: {episodes: 30, meta_iterations: 2, source_frames: 4000}
     reduced: {episodes: 300, meta_iterations: 30, source_frames: 60000}
