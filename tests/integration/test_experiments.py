@@ -15,6 +15,7 @@ from uav_torchrl.errors import ConfigError
 from uav_torchrl.experiments import common, task_change
 from uav_torchrl.experiments.common import mean_ci
 from uav_torchrl.report import main as report
+from uav_torchrl.training.checkpoint import rng_state, save_checkpoint
 
 TINY = ["agent.actor.trunk.cells=[16]", "agent.actor.scorer_cells=[8]", "agent.critic.cells=[16]",
         "trainer.compile_policy=false"]  # fmt: skip
@@ -137,12 +138,28 @@ def test_a_corrupt_job_result_is_named_by_the_report(tmp_path, capsys):
     assert f"{job / 'task_change.json'} is not a task-change result" in err
 
 
+def test_a_pretrained_checkpoint_replaces_the_methods_pretraining(tmp_path):
+    job = tmp_path / "0_agent=cadrl_dr,seed=2" / "checkpoints"  # another study's job dir
+    job.mkdir(parents=True)
+    payload = {"iteration": 7500, "frames": 15_000_000, "agent": {}, "rng": rng_state(),
+               "config": {}}  # fmt: skip
+    save_checkpoint(job / "iteration_007500.pt", payload)
+    pretrained = {"cadrl_dr": str(tmp_path / "*_agent=cadrl_dr,seed={seed}/checkpoints/*.pt")}
+    source, budget = task_change.pretrain("cadrl_dr", 2, tmp_path / "pretrain", 30, 60000, [],
+                                          pretrained)  # fmt: skip
+    assert source == job / "iteration_007500.pt" and budget == "15M frames across tasks"
+    assert not (tmp_path / "pretrain").exists()  # nothing trained
+    assert task_change.pretrain("cadrl", 2, tmp_path / "pretrain", 30, 60000, [],
+                                pretrained) == (None, "none")  # fmt: skip
+
+
+@pytest.mark.slow  # about a minute: a TL source, then a job that fine-tunes from it
 def test_a_job_starts_from_a_pretrained_checkpoint_instead_of_its_own_pretraining(tmp_path):
     # the TL source trained elsewhere (another study's job dir: "=" and "," in its name)
     source = common.train(["trainer=smoke", "logger=none", "seed=0", *TINY],
                           tmp_path / "other" / "0_agent=cadrl,seed=0", "cadrl")  # fmt: skip
     pattern = "other/*_agent=cadrl,seed={seed}/checkpoints/last.pt"  # relative to the launch dir
-    done = study(tmp_path, "seed=0", "task_change.method=tlcadrl",
+    done = study(tmp_path, "seed=0", "task_change.method=tlcadrl", "compare_planner=false",
                  f"task_change.pretrained.tlcadrl='{pattern}'")  # fmt: skip
     assert done.returncode == 0, done.stderr[-3000:]
     (job,) = task_change.jobs(tmp_path / "outputs" / "experiments" / "fig7_task_change" / "smoke")
