@@ -138,7 +138,11 @@ def test_a_corrupt_job_result_is_named_by_the_report(tmp_path, capsys):
     assert f"{job / 'task_change.json'} is not a task-change result" in err
 
 
-def test_a_pretrained_checkpoint_replaces_the_methods_pretraining(tmp_path):
+def test_a_pretrained_checkpoint_replaces_the_methods_pretraining(tmp_path, monkeypatch):
+    def no_training(*args):
+        raise AssertionError("a pretrained method trained its own start")
+
+    monkeypatch.setattr(task_change, "train", no_training)
     job = tmp_path / "0_agent=cadrl_dr,seed=2" / "checkpoints"  # another study's job dir
     job.mkdir(parents=True)
     payload = {"iteration": 7500, "frames": 15_000_000, "agent": {}, "rng": rng_state(),
@@ -151,6 +155,11 @@ def test_a_pretrained_checkpoint_replaces_the_methods_pretraining(tmp_path):
     assert not (tmp_path / "pretrain").exists()  # nothing trained
     assert task_change.pretrain("cadrl", 2, tmp_path / "pretrain", 30, 60000, [],
                                 pretrained) == (None, "none")  # fmt: skip
+    run_dir = {"cadrl_dr": str(tmp_path / "*_agent=cadrl_dr,seed={seed}")}  # a run's dir
+    (job / "last.pt").write_bytes((job / "iteration_007500.pt").read_bytes())
+    assert task_change.pretrain("cadrl_dr", 2, tmp_path, 30, 60000, [], run_dir)[0] == (
+        job / "last.pt"
+    )
 
 
 @pytest.mark.slow  # about a minute: a TL source, then a job that fine-tunes from it
@@ -167,6 +176,7 @@ def test_a_job_starts_from_a_pretrained_checkpoint_instead_of_its_own_pretrainin
     check_curves(result, 30)
     frames = json.loads((source / "eval.json").read_text())["frames"]
     assert result["budget"] == f"{frames / 1e6:g}M frames on the 20-SN task"
+    assert result["pretrained"] == str(source / "checkpoints" / "last.pt")
     assert not (job / "pretrain").exists()  # nothing pretrained in the job itself
 
 

@@ -56,6 +56,7 @@ from uav_torchrl.meta.adaptation import adaptation_curve
 from uav_torchrl.plots import plt, save_figure
 from uav_torchrl.training.checkpoint import load_checkpoint, rng_state, save_checkpoint
 from uav_torchrl.training.logging import write_whole
+from uav_torchrl.training.resume import checkpoint_path
 
 METHODS = ("mlcadrl", "tlcadrl", "cadrl", "cadrl_dr")
 PRETRAINED = ("mlcadrl", "tlcadrl", "cadrl_dr")  # the methods that start from a pretraining
@@ -96,7 +97,8 @@ def options(cfg: DictConfig) -> dict[str, Any]:
 
 def pretrained_checkpoint(method: str, pattern: str, seed: int) -> Path:
     """The one checkpoint that ``task_change.pretrained.<method>`` names for ``seed``: the
-    pattern with ``{seed}`` filled in, a glob relative to where the study was launched."""
+    pattern with ``{seed}`` filled in, a glob relative to where the study was launched (a
+    train run's dir stands for its ``checkpoints/last.pt``)."""
     field = f"task_change.pretrained.{method}"
     try:
         path = pattern.format(seed=seed)
@@ -111,7 +113,7 @@ def pretrained_checkpoint(method: str, pattern: str, seed: int) -> Path:
         raise ConfigError(field, pattern, "a path or glob that matches one checkpoint ({seed}: "
                           "the job's seed)", f"matches {len(found)} files for seed {seed} "
                           f"({path})")  # fmt: skip
-    return Path(found[0])
+    return checkpoint_path(Path(found[0]))  # a run dir: its checkpoints/last.pt
 
 
 def pretrained_budget(method: str, checkpoint: Path) -> str:
@@ -252,6 +254,8 @@ def run_job(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
               "curves": curves,
               "heuristics": heuristic_costs(seed, t["tasks"], bool(cfg.compare_planner)),
               "objective": curves[-1][-1][1]}  # fmt: skip
+    if method in t["pretrained"]:  # which checkpoint the job started from
+        result["pretrained"] = str(source)
     write_whole(path, json.dumps(result, indent=1))  # a study launched again reads it
     return result
 
