@@ -31,6 +31,16 @@ def study(tmp_path, *args):
                           timeout=900)  # fmt: skip
 
 
+def refused(tmp_path, *overrides):
+    """A single run of the study with ``overrides``, which must exit with status 2; its stderr."""
+    env = {k: v for k, v in os.environ.items() if k != "HYDRA_FULL_ERROR"}
+    done = subprocess.run([sys.executable, "-m", "uav_torchrl.train", "experiment=fig7_task_change",
+                           *overrides, f"hydra.run.dir={tmp_path / 'run'}"],
+                          capture_output=True, text=True, env=env, timeout=300)  # fmt: skip
+    assert done.returncode == 2, done.stderr[-2000:]
+    return done.stderr
+
+
 def check_curves(result: dict, episodes: int) -> None:
     assert len(result["curves"]) == 2
     for points in result["curves"]:
@@ -80,13 +90,9 @@ def test_every_method_of_the_task_change_study(tmp_path):
 
 
 def test_a_bad_task_change_option_is_one_line_and_exit_status_2(tmp_path):
-    env = {k: v for k, v in os.environ.items() if k != "HYDRA_FULL_ERROR"}
-    done = subprocess.run([sys.executable, "-m", "uav_torchrl.train", "experiment=fig7_task_change",
-                           "task_change.method=sac", f"hydra.run.dir={tmp_path / 'run'}"],
-                          capture_output=True, text=True, env=env, timeout=300)  # fmt: skip
-    assert done.returncode == 2, done.stderr[-2000:]
-    err = done.stderr.strip().splitlines()
-    assert "task_change.method='sac'" in err[0] and "Traceback" not in done.stderr
+    stderr = refused(tmp_path, "task_change.method=sac")
+    err = stderr.strip().splitlines()
+    assert "task_change.method='sac'" in err[0] and "Traceback" not in stderr
 
 
 def test_mean_and_95_percent_interval():
@@ -118,13 +124,8 @@ def test_a_run_dir_made_with_other_overrides_is_not_reused(tmp_path):
 
 
 def test_a_bad_override_of_the_studys_runs_is_one_line_naming_it(tmp_path):
-    env = {k: v for k, v in os.environ.items() if k != "HYDRA_FULL_ERROR"}
-    done = subprocess.run([sys.executable, "-m", "uav_torchrl.train", "experiment=fig7_task_change",
-                           "task_change.overrides=['agent.nope=1']", "budget=smoke",
-                           f"hydra.run.dir={tmp_path / 'run'}"],
-                          capture_output=True, text=True, env=env, timeout=300)  # fmt: skip
-    assert done.returncode == 2, done.stderr[-2000:]
-    first = done.stderr.strip().splitlines()[0]
+    stderr = refused(tmp_path, "task_change.overrides=['agent.nope=1']", "budget=smoke")
+    first = stderr.strip().splitlines()[0]
     assert "a run of the study: agent.nope is not a config key" in first, first
 
 
@@ -191,13 +192,8 @@ def test_a_pretrained_checkpoint_that_matches_none_or_a_wrong_method_names_the_f
         task_change.pretrained_checkpoint("mlcadrl", str(tmp_path / "*_seed={seed}/last.pt"), 3)
     found = task_change.pretrained_checkpoint("mlcadrl", str(tmp_path / "1_seed={seed}/*.pt"), 3)
     assert found == tmp_path / "1_seed=3" / "last.pt"
-    env = {k: v for k, v in os.environ.items() if k != "HYDRA_FULL_ERROR"}
-    done = subprocess.run([sys.executable, "-m", "uav_torchrl.train", "experiment=fig7_task_change",
-                           "task_change.pretrained.cadrl=x.pt", "budget=smoke",
-                           f"hydra.run.dir={tmp_path / 'run'}"],
-                          capture_output=True, text=True, env=env, timeout=300)  # fmt: skip
-    assert done.returncode == 2, done.stderr[-2000:]
-    first = done.stderr.strip().splitlines()[0]
+    stderr = refused(tmp_path, "task_change.pretrained.cadrl=x.pt", "budget=smoke")
+    first = stderr.strip().splitlines()[0]
     assert "task_change.pretrained.cadrl is not a config key" in first, first  # from scratch
     options = {"method": "cadrl", "adapt_steps": 2, "episodes": 30, "meta_iterations": 2,
                "source_frames": 4000, "tasks": [[], []],
